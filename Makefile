@@ -1,0 +1,106 @@
+# bvhd - a network animation server.
+#
+#   make          build build/bvhd (optimised)
+#   make test     build everything with AddressSanitizer + UBSan and run every test
+#   make bench    build optimised benchmarks and run them on the shared clips
+#   make clean    remove build/
+#
+# Libraries come from pkg-config. tools/deps.sh names the missing Debian
+# packages, and installs them itself when run as root with apt-get.
+
+CC      ?= cc
+BUILD   := build
+PKGS    := libmicrohttpd jansson libwebsockets
+
+WARN    := -std=c11 -D_POSIX_C_SOURCE=200809L -D_DEFAULT_SOURCE -Wall -Wextra -Werror
+OPT     := -O2 -g
+SAN     := -O1 -g -fno-omit-frame-pointer -fsanitize=address,undefined -fno-sanitize-recover=undefined
+
+CORE_SRC := $(wildcard src/core/*.c)
+API_SRC  := $(wildcard src/api/*.c)
+CLI_SRC  := $(wildcard src/cli/*.c)
+UNIT_SRC := $(wildcard tests/unit/test_*.c)
+API_TEST_SRC := $(wildcard tests/api/test_*.c)
+
+# Shared motion-capture corpus, beside the project folder. Tests skip what
+# needs it when it is absent, except under CI=true, where absence fails.
+BVHD_SHARED_BVH ?= $(abspath $(CURDIR)/../shared/bvh)
+export BVHD_SHARED_BVH
+
+.PHONY: all test unit-test api-test e2e-test bench clean deps test-deps
+.DEFAULT_GOAL := all
+
+all: $(BUILD)/bvhd
+
+# ---- dependency check ------------------------------------------------------
+$(BUILD)/.deps: tools/deps.sh
+	@mkdir -p $(BUILD)
+	@tools/deps.sh
+	@touch $@
+$(BUILD)/.test-deps: tools/deps.sh
+	@mkdir -p $(BUILD)
+	@tools/deps.sh test
+	@touch $@
+
+PKG_CFLAGS = $(shell pkg-config --cflags $(PKGS) 2>/dev/null)
+PKG_LIBS   = $(shell pkg-config --libs $(PKGS) 2>/dev/null)
+CMOCKA_CFLAGS = $(shell pkg-config --cflags cmocka 2>/dev/null)
+CMOCKA_LIBS   = $(shell pkg-config --libs cmocka 2>/dev/null)
+
+# ---- object rules: one tree per flavour (rel = optimised, san = sanitized)
+$(BUILD)/rel/%.o: %.c | $(BUILD)/.deps
+	@mkdir -p $(dir $@)
+	$(CC) $(WARN) $(OPT) $(PKG_CFLAGS) -Isrc -MMD -MP -c $< -o $@
+$(BUILD)/san/%.o: %.c | $(BUILD)/.test-deps
+	@mkdir -p $(dir $@)
+	$(CC) $(WARN) $(SAN) $(PKG_CFLAGS) $(CMOCKA_CFLAGS) -Isrc -MMD -MP -c $< -o $@
+
+rel_objs = $(patsubst %.c,$(BUILD)/rel/%.o,$(1))
+san_objs = $(patsubst %.c,$(BUILD)/san/%.o,$(1))
+
+# ---- the program -------------------------------------------------------------
+$(BUILD)/bvhd: $(call rel_objs,$(CORE_SRC) $(API_SRC) $(CLI_SRC))
+	$(CC) $(OPT) $^ $(PKG_LIBS) -lm -o $@
+
+$(BUILD)/san/bvhd: $(call san_objs,$(CORE_SRC) $(API_SRC) $(CLI_SRC))
+	$(CC) $(SAN) $^ $(PKG_LIBS) -lm -o $@
+
+# ---- unit tests of the core: cmocka, libc and libm only ------------------------
+UNIT_BINS := $(patsubst tests/unit/%.c,$(BUILD)/san/tests/unit/%,$(UNIT_SRC))
+$(BUILD)/san/tests/unit/%: $(BUILD)/san/tests/unit/%.o $(BUILD)/san/tests/unit/support.o $(call san_objs,$(CORE_SRC))
+	$(CC) $(SAN) $^ $(CMOCKA_LIBS) -lm -o $@
+
+API_TEST_BINS := $(patsubst tests/api/%.c,$(BUILD)/san/tests/api/%,$(API_TEST_SRC))
+$(BUILD)/san/tests/api/%: $(BUILD)/san/tests/api/%.o $(call san_objs,$(CORE_SRC) $(API_SRC))
+	$(CC) $(SAN) $^ $(CMOCKA_LIBS) $(PKG_LIBS) -lm -o $@
+
+# The support file is shared by unit tests, it is not a test itself.
+$(BUILD)/san/tests/unit/support.o: tests/unit/support.c tests/unit/support.h | $(BUILD)/.test-deps
+	@mkdir -p $(dir $@)
+	$(CC) $(WARN) $(SAN) $(CMOCKA_CFLAGS) -Isrc -c $< -o $@
+
+UNIT_BINS := $(filter-out $(BUILD)/san/tests/unit/support,$(UNIT_BINS))
+
+export ASAN_OPTIONS := detect_leaks=1:abort_on_error=0:halt_on_error=1
+export UBSAN_OPTIONS := halt_on_error=1:print_stacktrace=1
+
+unit-test: $(UNIT_BINS) $(API_TEST_BINS)
+	@set -e; for t in $(UNIT_BINS) $(API_TEST_BINS); do echo "== $$t"; $$t; done
+
+e2e-test: $(BUILD)/san/bvhd
+	BVHD_BIN=$(abspath $(BUILD)/san/bvhd) node --test tests/e2e/
+
+test: unit-test e2e-test
+
+# ---- benchmarks ----------------------------------------------------------------
+$(BUILD)/bench/bench_core: bench/bench_core.c $(call rel_objs,$(CORE_SRC))
+	@mkdir -p $(dir $@)
+	$(CC) $(WARN) $(OPT) -Isrc $^ -lm -o $@
+
+bench: $(BUILD)/bench/bench_core
+	$(BUILD)/bench/bench_core $(BVHD_SHARED_BVH)
+
+clean:
+	rm -rf $(BUILD)
+
+-include $(shell find $(BUILD) -name '*.d' 2>/dev/null)

@@ -1,0 +1,40 @@
+/* encode.h - the one JSON encoder of bvhd's objects (jansson).
+ *
+ * The CLI, the HTTP server and the WebSocket stream all print these same
+ * objects, so they are built in one place. Every function returns a NEW
+ * reference (caller json_decref()s it) or NULL when out of memory.
+ *
+ * FRAME = {"frame": N, "time": T, "positions": [[x,y,z]...],
+ *          "orientations": [[x,y,z,w]...]}
+ * in joint order, GLOBAL positions in clip units, orientations as unit
+ * quaternions [x, y, z, w].
+ */
+#ifndef BVHD_API_ENCODE_H
+#define BVHD_API_ENCODE_H
+
+#include <jansson.h>
+
+#include "core/bvh.h"
+
+/* Flags for json_dump*: compact, 10 significant digits per number. */
+#define API_JSON_FLAGS (JSON_COMPACT | JSON_REAL_PRECISION(10))
+
+/* {"name","frames","frame_time","fps","duration","height","warnings",
+ *  "joints":[{"name","parent","offset","channels","end_site"}]} */
+json_t *api_info_new(const bvh_clip *clip, const char *name);
+
+/* One FRAME object from global positions and orientations. */
+json_t *api_frame_new(const bvh_clip *clip, int frame, double time_s,
+                      const double *positions, const double *orientations);
+
+/* {"name","joints":[names],"parents":[...],"frames":[]}: the frame list
+ * is empty, for the caller to append FRAME objects to. */
+json_t *api_fk_document_new(const bvh_clip *clip, const char *name);
+
+/* [[x,y,z] ...] of `count` 3-vectors, or of 4-vectors with width 4. */
+json_t *api_vectors_new(const double *values, int count, int width);
+
+/* {"error":{"code","message"}} plus "line" when line > 0. */
+json_t *api_error_new(const char *code, const char *message, int line);
+
+#endif

@@ -1,0 +1,213 @@
+/* cmd_fk.c - bvhd fk FILE [--rest | --frame N | --frames A:B[:STEP] | --time T [--loop]]
+ *                        [--format json|f32] */
+#include <getopt.h>
+#include <math.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "api/encode.h"
+#include "cli/cli.h"
+#include "core/fk.h"
+#include "core/sample.h"
+
+static const char fk_help[] =
+    "usage: bvhd fk FILE [--rest | --frame N | --frames A:B[:STEP] | --time T [--loop]]\n"
+    "                    [--format json|f32]\n"
+    "\n"
+    "Forward kinematics: global joint positions (clip units) and orientations\n"
+    "(unit quaternions [x, y, z, w]) in the joint order of 'bvhd info'.\n"
+    "\n"
+    "  --rest             the rest pose (T-pose) from the OFFSETs alone; its\n"
+    "                     FRAME has \"frame\": -1\n"
+    "  --frame N          frame N (0-based)\n"
+    "  --frames A:B[:S]   frames A (inclusive) to B (exclusive), every S-th\n"
+    "  --time T           the pose at T seconds, interpolated (slerp) between\n"
+    "                     the neighbouring frames; T clamps to the clip\n"
+    "  --loop             with --time: wrap T around the clip instead\n"
+    "  --format json      (default) {\"name\",\"joints\":[names],\"parents\":[...],\n"
+    "                     \"frames\":[FRAME...]}, FRAME = {\"frame\",\"time\",\n"
+    "                     \"positions\":[[x,y,z]...],\"orientations\":[[x,y,z,w]...]}\n"
+    "  --format f32       raw little-endian float32 positions, frames x joints x 3,\n"
+    "                     and nothing else\n"
+    "With no selection flag every frame is printed.\n";
+
+typedef enum { SELECT_ALL, SELECT_REST, SELECT_FRAME, SELECT_RANGE, SELECT_TIME } selection;
+
+static int parse_range(const char *text, int *first, int *end, int *step)
+{
+    char buffer[96];
+    if (strlen(text) >= sizeof buffer)
+        return -1;
+    strcpy(buffer, text);
+    char *parts[3] = {buffer, NULL, NULL};
+    int count = 1;
+    for (char *p = buffer; *p; p++)
+        if (*p == ':') {
+            if (count == 3)
+                return -1;
+            *p = '\0';
+            parts[count++] = p + 1;
+        }
+    if (count < 2)
+        return -1;
+    *step = 1;
+    if (cli_parse_int(parts[0], first) || cli_parse_int(parts[1], end))
+        return -1;
+    if (count == 3 && cli_parse_int(parts[2], step))
+        return -1;
+    return 0;
+}
+
+static void write_f32(FILE *out, const double *positions, size_t count)
+{
+    for (size_t i = 0; i < count; i++) {
+        float f = (float)positions[i];
+        uint32_t bits;
+        memcpy(&bits, &f, sizeof bits);
+        unsigned char bytes[4] = {bits & 0xff, (bits >> 8) & 0xff, (bits >> 16) & 0xff, bits >> 24};
+        fwrite(bytes, 1, 4, out);
+    }
+}
+
+int cmd_fk(int argc, char **argv)
+{
+    static const struct option options[] = {
+        {"rest", no_argument, NULL, 'r'},   {"frame", required_argument, NULL, 'f'},
+        {"frames", required_argument, NULL, 'F'}, {"time", required_argument, NULL, 't'},
+        {"loop", no_argument, NULL, 'l'},   {"format", required_argument, NULL, 'o'},
+        {"help", no_argument, NULL, 'h'},   {NULL, 0, NULL, 0},
+    };
+    selection select = SELECT_ALL;
+    int selections = 0, frame = 0, first = 0, end = 0, step = 1, loop = 0, f32 = 0;
+    double time_s = 0.0;
+    optind = 1;
+    opterr = 0;
+    int c;
+    while ((c = getopt_long(argc, argv, ":h", options, NULL)) != -1) {
+        switch (c) {
+        case 'h': fputs(fk_help, stdout); return CLI_EXIT_OK;
+        case 'r': select = SELECT_REST; selections++; break;
+        case 'f':
+            select = SELECT_FRAME; selections++;
+            if (cli_parse_int(optarg, &frame))
+                return cli_usage_error("fk", "--frame '%s' is not a whole number", optarg);
+            break;
+        case 'F':
+            select = SELECT_RANGE; selections++;
+            if (parse_range(optarg, &first, &end, &step))
+                return cli_usage_error("fk", "--frames '%s' is not A:B or A:B:STEP", optarg);
+            break;
+        case 't':
+            select = SELECT_TIME; selections++;
+            if (cli_parse_double(optarg, &time_s))
+                return cli_usage_error("fk", "--time '%s' is not a finite number", optarg);
+            break;
+        case 'l': loop = 1; break;
+        case 'o':
+            if (strcmp(optarg, "f32") == 0) f32 = 1;
+            else if (strcmp(optarg, "json") == 0) f32 = 0;
+            else return cli_usage_error("fk", "--format '%s' is not json or f32", optarg);
+            break;
+        case ':': return cli_usage_error("fk", "%s needs a value", argv[optind - 1]);
+        default: return cli_usage_error("fk", "unknown option '%s'", argv[optind - 1]);
+        }
+    }
+    if (optind != argc - 1)
+        return cli_usage_error("fk", "expected exactly one FILE");
+    if (selections > 1)
+        return cli_usage_error("fk", "choose one of --rest, --frame, --frames, --time");
+    if (loop && select != SELECT_TIME)
+        return cli_usage_error("fk", "--loop only applies to --time");
+    const char *path = argv[optind];
+    bvh_clip *clip;
+    if (cli_load_clip(path, &clip))
+        return CLI_EXIT_USAGE;
+
+    int rc = CLI_EXIT_OK;
+    size_t joints = (size_t)clip->joint_count;
+    int count = 1;
+    if (select == SELECT_ALL) {
+        first = 0; end = clip->frame_count; step = 1;
+        select = SELECT_RANGE;
+    }
+    if (select == SELECT_FRAME) {
+        first = frame; end = frame + 1; step = 1;
+        if (frame < 0 || frame >= clip->frame_count) {
+            fprintf(stderr, "%s: frame %d out of range (the clip has %d frames)\n", path, frame,
+                    clip->frame_count);
+            bvh_clip_free(clip);
+            return CLI_EXIT_USAGE;
+        }
+        select = SELECT_RANGE;
+    }
+    if (select == SELECT_RANGE) {
+        count = fk_range_count(clip, first, end, step);
+        if (count < 0) {
+            fprintf(stderr, "%s: frames %d:%d:%d is not a range inside the clip's %d frames\n",
+                    path, first, end, step, clip->frame_count);
+            bvh_clip_free(clip);
+            return CLI_EXIT_USAGE;
+        }
+    }
+    if (select == SELECT_TIME && clip->frame_count == 0) {
+        fprintf(stderr, "%s: the clip has no frames to sample\n", path);
+        bvh_clip_free(clip);
+        return CLI_EXIT_USAGE;
+    }
+    double *positions = malloc((count ? (size_t)count : 1) * joints * 3 * sizeof *positions);
+    double *orientations = malloc((count ? (size_t)count : 1) * joints * 4 * sizeof *orientations);
+    double *local = malloc(joints * 7 * sizeof *local);
+    if (positions == NULL || orientations == NULL || local == NULL) {
+        fprintf(stderr, "bvhd: out of memory\n");
+        rc = CLI_EXIT_FAILURE;
+        goto done;
+    }
+    int frame_numbers_first = first, frame_step = step;
+    double time_of_sample = 0.0;
+    int sampled_frame = 0;
+    if (select == SELECT_REST) {
+        fk_rest(clip, positions, orientations);
+    } else if (select == SELECT_TIME) {
+        double frame_position;
+        sample_pose(clip, time_s, loop, local, local + joints * 4, &frame_position);
+        fk_pose(clip, local, local + joints * 4, positions, orientations);
+        time_of_sample = frame_position * clip->frame_time_s;
+        sampled_frame = (int)floor(frame_position);
+    } else {
+        fk_frames(clip, first, end, step, positions, orientations);
+    }
+    if (f32) {
+        write_f32(stdout, positions, (size_t)count * joints * 3);
+        if (fflush(stdout) || ferror(stdout))
+            rc = CLI_EXIT_FAILURE;
+        goto done;
+    }
+    char *name = cli_clip_name(path);
+    json_t *document = name ? api_fk_document_new(clip, name) : NULL;
+    free(name);
+    json_t *frames = document ? json_object_get(document, "frames") : NULL;
+    for (int k = 0; frames && k < count; k++) {
+        int number = select == SELECT_REST ? -1
+                   : select == SELECT_TIME ? sampled_frame
+                   : frame_numbers_first + k * frame_step;
+        double t = select == SELECT_TIME ? time_of_sample
+                 : select == SELECT_REST ? 0.0
+                 : number * clip->frame_time_s;
+        json_t *item = api_frame_new(clip, number, t, positions + (size_t)k * joints * 3,
+                                     orientations + (size_t)k * joints * 4);
+        if (json_array_append_new(frames, item)) {
+            json_decref(document);
+            document = NULL;
+            break;
+        }
+    }
+    rc = cli_print_json(document);
+done:
+    free(positions);
+    free(orientations);
+    free(local);
+    bvh_clip_free(clip);
+    return rc;
+}

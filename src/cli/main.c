@@ -1,0 +1,49 @@
+/* main.c - the bvhd command: dispatch to one subcommand. */
+#include <stdio.h>
+#include <string.h>
+
+#include "cli/cli.h"
+
+static const struct {
+    const char *name;
+    int (*run)(int argc, char **argv);
+    const char *summary;
+} subcommands[] = {
+    {"info", cmd_info, "print a clip's skeleton and timing as JSON"},
+    {"fk", cmd_fk, "print joint positions and orientations (forward kinematics)"},
+    {"convert", cmd_convert, "re-export a clip as BVH"},
+    {"keyframes", cmd_keyframes, "interpolate a JSON keyframe spec into a BVH clip"},
+};
+
+static void print_help(FILE *out)
+{
+    fprintf(out,
+            "usage: bvhd SUBCOMMAND [OPTIONS] ...\n"
+            "\n"
+            "bvhd loads BVH motion-capture clips and computes their poses. Every\n"
+            "subcommand writes JSON to stdout; errors go to stderr as\n"
+            "'file:line: message' with exit status 2.\n"
+            "\n"
+            "subcommands:\n");
+    for (size_t i = 0; i < sizeof subcommands / sizeof subcommands[0]; i++)
+        fprintf(out, "  %-10s %s\n", subcommands[i].name, subcommands[i].summary);
+    fprintf(out, "\n'bvhd SUBCOMMAND --help' describes each subcommand's flags.\n");
+}
+
+int main(int argc, char **argv)
+{
+    if (argc < 2) {
+        print_help(stderr);
+        return CLI_EXIT_USAGE;
+    }
+    if (strcmp(argv[1], "--help") == 0 || strcmp(argv[1], "-h") == 0 ||
+        strcmp(argv[1], "help") == 0) {
+        print_help(stdout);
+        return CLI_EXIT_OK;
+    }
+    for (size_t i = 0; i < sizeof subcommands / sizeof subcommands[0]; i++)
+        if (strcmp(argv[1], subcommands[i].name) == 0)
+            return subcommands[i].run(argc - 1, argv + 1);
+    fprintf(stderr, "bvhd: unknown subcommand '%s' (see 'bvhd --help')\n", argv[1]);
+    return CLI_EXIT_USAGE;
+}

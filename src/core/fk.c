@@ -1,0 +1,75 @@
+/* fk.c - forward kinematics. */
+#include "fk.h"
+
+#include "quat.h"
+
+void fk_pose(const bvh_clip *clip, const double *local_rotations,
+             const double *local_translations, double *positions, double *orientations)
+{
+    const bvh_joint *joints = clip->joints;
+    for (int j = 0; j < clip->joint_count; j++) {
+        const double *r = local_rotations + 4 * j;
+        const double *l = local_translations + 3 * j;
+        double *p = positions + 3 * j;
+        double *q = orientations + 4 * j;
+        int parent = joints[j].parent;
+        if (parent < 0) {
+            vec3_copy(p, l);
+            quat_copy(q, r);
+        } else {
+            const double *parent_q = orientations + 4 * parent;
+            double rotated[3];
+            quat_rotate(rotated, parent_q, l);
+            vec3_add(p, positions + 3 * parent, rotated);
+            quat_mul(q, parent_q, r);
+        }
+    }
+}
+
+void fk_rest(const bvh_clip *clip, double *positions, double *orientations)
+{
+    const bvh_joint *joints = clip->joints;
+    for (int j = 0; j < clip->joint_count; j++) {
+        double *p = positions + 3 * j;
+        double *q = orientations + 4 * j;
+        quat_identity(q);
+        if (joints[j].parent < 0)
+            vec3_copy(p, joints[j].offset);
+        else
+            vec3_add(p, positions + 3 * joints[j].parent, joints[j].offset);
+    }
+}
+
+int fk_frame(const bvh_clip *clip, int frame, double *positions, double *orientations)
+{
+    if (frame < 0 || frame >= clip->frame_count)
+        return BVHD_E_RANGE;
+    size_t base = (size_t)frame * (size_t)clip->joint_count;
+    fk_pose(clip, clip->local_rotations + 4 * base, clip->local_translations + 3 * base,
+            positions, orientations);
+    return 0;
+}
+
+int fk_range_count(const bvh_clip *clip, int first, int end, int step)
+{
+    if (step < 1 || first < 0 || end < first || end > clip->frame_count)
+        return BVHD_E_RANGE;
+    if (end == first)
+        return 0;
+    return (end - first - 1) / step + 1;
+}
+
+int fk_frames(const bvh_clip *clip, int first, int end, int step,
+              double *positions, double *orientations)
+{
+    int count = fk_range_count(clip, first, end, step);
+    if (count < 0)
+        return count;
+    size_t joints = (size_t)clip->joint_count;
+    for (int k = 0; k < count; k++) {
+        int frame = first + k * step;
+        fk_frame(clip, frame, positions + (size_t)k * joints * 3,
+                 orientations + (size_t)k * joints * 4);
+    }
+    return count;
+}

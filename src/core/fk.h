@@ -1,0 +1,41 @@
+/* fk.h - forward kinematics over a clip's skeleton.
+ *
+ * Root to leaves, in file order (parents come first):
+ *     Q_i = Q_parent · R_i
+ *     P_i = P_parent + Q_parent · L_i
+ * where R_i is the joint's local rotation and L_i its local translation
+ * (position channels where the joint has them, else its OFFSET). A root's
+ * parent is the identity at the origin. Outputs are GLOBAL (world space):
+ * positions in clip units, orientations as unit quaternions [x, y, z, w].
+ *
+ * All buffers belong to the caller: positions hold 3 doubles per joint,
+ * orientations 4 (both required: a child's position needs its parent's
+ * orientation). Nothing here allocates.
+ */
+#ifndef BVHD_CORE_FK_H
+#define BVHD_CORE_FK_H
+
+#include "bvh.h"
+
+/* FK of an arbitrary local pose (joint_count rotations and translations). */
+void fk_pose(const bvh_clip *clip, const double *local_rotations,
+             const double *local_translations, double *positions, double *orientations);
+
+/* The rest pose (T-pose): every R_i = I and every L_i = OFFSET. */
+void fk_rest(const bvh_clip *clip, double *positions, double *orientations);
+
+/* FK of frame `frame` (0-based). Returns 0, or BVHD_E_RANGE for a frame
+ * outside [0, frame_count). */
+int fk_frame(const bvh_clip *clip, int frame, double *positions, double *orientations);
+
+/* FK of frames first, first + step, ... while < end, written back to back
+ * (frame k at positions + k·joint_count·3). Returns the number of frames
+ * written, or BVHD_E_RANGE when first/end/step do not describe a range in
+ * the clip (step must be >= 1; an empty range writes 0 frames). */
+int fk_frames(const bvh_clip *clip, int first, int end, int step,
+              double *positions, double *orientations);
+
+/* Number of frames fk_frames writes for a range, or BVHD_E_RANGE. */
+int fk_range_count(const bvh_clip *clip, int first, int end, int step);
+
+#endif

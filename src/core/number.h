@@ -1,0 +1,31 @@
+/* number.h - locale-independent decimal number reading and writing.
+ *
+ * strtod and printf follow the C locale of the process, and strtod is slow
+ * for the millions of short decimals a BVH file holds. These functions read
+ * and write '.'-decimal numbers whatever the locale.
+ */
+#ifndef BVHD_CORE_NUMBER_H
+#define BVHD_CORE_NUMBER_H
+
+#include <stddef.h>
+
+/* Read a decimal number [+-]? (D+ [. D*] | . D+) ([eE] [+-]? D+)? starting
+ * at `text` and ending no later than `end`. Returns a pointer just past it,
+ * or NULL when no number starts there. The result is exact (correctly
+ * rounded) for up to 19 significant digits and a decimal exponent within
+ * ±22 of them, which covers every value mocap exporters print; longer
+ * inputs are computed in long double, within one unit in the last place.
+ * Overflow yields ±inf (callers refuse non-finite values). */
+const char *number_parse(const char *text, const char *end, double *value);
+
+/* Read a non-negative decimal integer of at most 18 digits; returns a
+ * pointer past it or NULL. */
+const char *number_parse_count(const char *text, const char *end, long long *value);
+
+/* Write `value` with the fewest significant digits (15, then 17) that
+ * number_parse reads back exactly, using '.' whatever the locale. Returns
+ * the length written (buffer of at least 32 bytes). Negative zero is
+ * written as "-0". */
+int number_format(char *buffer, size_t size, double value);
+
+#endif
