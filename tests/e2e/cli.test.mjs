@@ -1,0 +1,166 @@
+// cli.test.mjs - the bvhd command line against real files.
+import { test } from 'node:test';
+import assert from 'node:assert/strict';
+import { readFileSync, writeFileSync } from 'node:fs';
+import path from 'node:path';
+import { runBvhd, runJson, sharedCorpus, tempDir, projectRoot } from './helpers.mjs';
+
+const corpus = sharedCorpus();
+const shared = (name) => path.join(corpus.dir, name);
+
+// A tiny clip written here: root with 6 channels, one child, one End Site.
+const tinyBvh = `HIERARCHY
+ROOT Hips
+{
+  OFFSET 0 10 0
+  CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation
+  JOINT Spine
+  {
+    OFFSET 0 5 0
+    CHANNELS 3 Zrotation Xrotation Yrotation
+    End Site
+    {
+      OFFSET 0 3 0
+    }
+  }
+}
+MOTION
+Frames: 3
+Frame Time: 0.5
+0 10 0 0 0 0 0 0 0
+1 10 0 90 0 0 0 0 0
+2 10 0 90 0 0 90 0 0
+`;
+
+function tinyFile() {
+  const dir = tempDir();
+  const file = path.join(dir, 'tiny.bvh');
+  writeFileSync(file, tinyBvh);
+  return file;
+}
+
+const close = (a, b, eps = 1e-6) => assert.ok(Math.abs(a - b) <= eps, `${a} != ${b}`);
+
+test('info describes the skeleton and timing', () => {
+  const info = runJson(['info', tinyFile()]);
+  assert.equal(info.name, 'tiny');
+  assert.equal(info.frames, 3);
+  close(info.frame_time, 0.5);
+  close(info.fps, 2);
+  close(info.duration, 1.5);
+  close(info.height, 8); // rest pose spans y = 10 .. 18
+  assert.deepEqual(info.joints.map((j) => j.name), ['Hips', 'Spine', 'Spine_end']);
+  assert.deepEqual(info.joints.map((j) => j.parent), [-1, 0, 1]);
+  assert.deepEqual(info.joints.map((j) => j.end_site), [false, false, true]);
+  assert.deepEqual(info.joints[1].channels, ['Zrotation', 'Xrotation', 'Yrotation']);
+  assert.deepEqual(info.joints[0].offset, [0, 10, 0]);
+  assert.deepEqual(info.warnings, []);
+});
+
+test('fk computes positions: 90 degrees about Z turns +Y into -X', () => {
+  const doc = runJson(['fk', tinyFile(), '--frame', '1']);
+  assert.deepEqual(doc.joints, ['Hips', 'Spine', 'Spine_end']);
+  assert.deepEqual(doc.parents, [-1, 0, 1]);
+  assert.equal(doc.frames.length, 1);
+  const f = doc.frames[0];
+  assert.equal(f.frame, 1);
+  close(f.time, 0.5);
+  // root at its position channels (1,10,0): they replace the OFFSET
+  [1, 10, 0].forEach((v, i) => close(f.positions[0][i], v));
+  [-4, 10, 0].forEach((v, i) => close(f.positions[1][i], v));
+  [-7, 10, 0].forEach((v, i) => close(f.positions[2][i], v));
+  const s = Math.SQRT1_2;
+  [0, 0, s, s].forEach((v, i) => close(f.orientations[0][i], v));
+});
+
+test('fk --rest, --frames A:B:S, --time with and without --loop', () => {
+  const file = tinyFile();
+  const rest = runJson(['fk', file, '--rest']).frames[0];
+  assert.equal(rest.frame, -1);
+  [0, 18, 0].forEach((v, i) => close(rest.positions[2][i], v));
+  const all = runJson(['fk', file]).frames;
+  assert.deepEqual(all.map((f) => f.frame), [0, 1, 2]);
+  const range = runJson(['fk', file, '--frames', '0:3:2']).frames;
+  assert.deepEqual(range.map((f) => f.frame), [0, 2]);
+  assert.deepEqual(range[1].positions, all[2].positions);
+  // halfway between frames 0 and 1: 45 degrees, root x halfway
+  const half = runJson(['fk', file, '--time', '0.25']).frames[0];
+  close(half.positions[0][0], 0.5);
+  close(half.positions[1][0], 0.5 - 5 * Math.SQRT1_2);
+  close(half.positions[1][1], 10 + 5 * Math.SQRT1_2);
+  // clamped past the end, wrapped with --loop
+  const clamped = runJson(['fk', file, '--time', '100']).frames[0];
+  assert.deepEqual(clamped.positions, all[2].positions);
+  const wrapped = runJson(['fk', file, '--time', '2', '--loop']).frames[0];
+  assert.equal(wrapped.frame, 1); // 2 s mod 1.5 s = 0.5 s = frame 1
+  for (let j = 0; j < 3; j++) for (let a = 0; a < 3; a++) close(wrapped.positions[j][a], all[1].positions[j][a]);
+});
+
+test('fk --format f32 writes little-endian float32 frames x joints x 3', () => {
+  const file = tinyFile();
+  const raw = runBvhd(['fk', file, '--format', 'f32']);
+  assert.equal(raw.status, 0);
+  assert.equal(raw.stdout.length, 3 * 3 * 3 * 4);
+  const all = runJson(['fk', file]).frames;
+  for (let f = 0; f < 3; f++)
+    for (let j = 0; j < 3; j++)
+      for (let a = 0; a < 3; a++)
+        close(raw.stdout.readFloatLE(((f * 3 + j) * 3 + a) * 4), all[f].positions[j][a], 1e-5);
+});
+
+test('convert re-exports a clip that reads back the same', { skip: corpus.skip }, () => {
+  const out = path.join(tempDir(), 'samba.bvh');
+  const source = shared('alinen_bvhpython_samba_dancing.bvh');
+  const summary = runJson(['convert', source, out]);
+  assert.equal(summary.frames, 717);
+  const a = runJson(['info', source]);
+  const b = runJson(['info', out]);
+  assert.deepEqual(b.joints, a.joints);
+  assert.equal(b.frames, a.frames);
+  const fa = runJson(['fk', source, '--frames', '0:717:50']).frames;
+  const fb = runJson(['fk', out, '--frames', '0:717:50']).frames;
+  assert.deepEqual(fb, fa);
+});
+
+test('every shared clip loads through the CLI', { skip: corpus.skip }, () => {
+  const manifest = readFileSync(path.join(corpus.dir, 'MANIFEST.md'), 'utf8');
+  const names = [...manifest.matchAll(/^\| ([\w.-]+\.bvh) \|/gm)].map((m) => m[1]);
+  assert.ok(names.length >= 20, 'manifest lists the corpus');
+  for (const name of names) {
+    const info = runJson(['info', shared(name)]);
+    assert.ok(info.frames >= 1 && info.joints.length >= 2, name);
+  }
+});
+
+test('a malformed file is refused with file:line: message and exit status 2', () => {
+  const dir = tempDir();
+  const file = path.join(dir, 'bad.bvh');
+  writeFileSync(file, tinyBvh.replace('Xrotation Yrotation\n  JOINT', 'Xrotation Wrotation\n  JOINT'));
+  const r = runBvhd(['info', file]);
+  assert.equal(r.status, 2);
+  assert.equal(r.stdout.length, 0);
+  assert.match(r.stderr, new RegExp(`^${file.replace(/[.*+?^${}()|[\]\\]/g, '\\$&')}:5: .*Wrotation`));
+  const missing = runBvhd(['info', path.join(dir, 'nope.bvh')]);
+  assert.equal(missing.status, 2);
+  assert.match(missing.stderr, /nope\.bvh: No such file/);
+});
+
+test('bad flags are usage errors; --help describes every flag', () => {
+  const file = tinyFile();
+  for (const args of [['fk', file, '--frame', 'x'], ['fk', file, '--frame', '3'], ['fk', file, '--bogus'],
+    ['fk', file, '--frames', '2:1'], ['fk', file, '--rest', '--frame', '1'], ['info'], ['nosuch']]) {
+    const r = runBvhd(args);
+    assert.equal(r.status, 2, args.join(' '));
+    assert.ok(r.stderr.length > 0);
+  }
+  const top = runBvhd(['--help']);
+  assert.equal(top.status, 0);
+  for (const sub of ['info', 'fk', 'convert', 'keyframes']) assert.match(top.stdout.toString(), new RegExp(sub));
+  const fkHelp = runBvhd(['fk', '--help']).stdout.toString();
+  for (const flag of ['--rest', '--frame ', '--frames', '--time', '--loop', '--format']) assert.ok(fkHelp.includes(flag), flag);
+  for (const sub of ['info', 'convert', 'keyframes']) {
+    const r = runBvhd([sub, '--help']);
+    assert.equal(r.status, 0, sub);
+    assert.match(r.stdout.toString(), /usage: bvhd/);
+  }
+});

@@ -1,0 +1,42 @@
+// helpers.mjs - shared pieces of the end-to-end tests (node --test).
+import { spawnSync } from 'node:child_process';
+import { existsSync, mkdtempSync } from 'node:fs';
+import { tmpdir } from 'node:os';
+import path from 'node:path';
+import { fileURLToPath } from 'node:url';
+
+export const projectRoot = path.resolve(path.dirname(fileURLToPath(import.meta.url)), '..', '..');
+
+// The binary under test: the sanitized build that `make e2e-test` passes in.
+export const bvhdBin = process.env.BVHD_BIN || path.join(projectRoot, 'build', 'bvhd');
+
+// Run bvhd with arguments; returns {status, stdout (Buffer), stderr (string)}.
+export function runBvhd(args, options = {}) {
+  const result = spawnSync(bvhdBin, args, { maxBuffer: 1 << 30, ...options });
+  if (result.error) throw result.error;
+  return { status: result.status, stdout: result.stdout, stderr: result.stderr.toString() };
+}
+
+// Run bvhd and parse its stdout as JSON, asserting success.
+export function runJson(args) {
+  const result = runBvhd(args);
+  if (result.status !== 0) {
+    throw new Error(`bvhd ${args.join(' ')} exited ${result.status}: ${result.stderr}`);
+  }
+  return JSON.parse(result.stdout.toString());
+}
+
+// The shared motion-capture corpus, or null (with the reason) when absent.
+// Under CI=true its absence is an error, never a skip.
+export function sharedCorpus() {
+  const dir = process.env.BVHD_SHARED_BVH || path.resolve(projectRoot, '..', 'shared', 'bvh');
+  if (existsSync(dir)) return { dir, skip: false };
+  if (process.env.CI === 'true') {
+    throw new Error(`CI=true but the shared BVH corpus is missing at ${dir}`);
+  }
+  return { dir: null, skip: `shared BVH corpus not found at ${dir}` };
+}
+
+export function tempDir(prefix = 'bvhd-test-') {
+  return mkdtempSync(path.join(tmpdir(), prefix));
+}
