@@ -1,0 +1,528 @@
+/* ik_chain.c - chains along the tree path, bodies, limits, and the solve
+ * driver that turns a solver's pivot rotations back into a pose. */
+#include "ik_internal.h"
+
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "fk.h"
+#include "quat.h"
+
+/* ======================================================================
+ * names
+ * ====================================================================== */
+
+static const char *const solver_names[IK_SOLVER_COUNT] = {"ccd", "fabrik", "dls", "two_bone"};
+
+const char *ik_solver_name(ik_solver solver)
+{
+    return (unsigned)solver < IK_SOLVER_COUNT ? solver_names[solver] : "unknown";
+}
+
+int ik_solver_parse(const char *name)
+{
+    for (int i = 0; i < IK_SOLVER_COUNT; i++)
+        if (strcmp(name, solver_names[i]) == 0)
+            return i;
+    return -1;
+}
+
+/* ======================================================================
+ * building a chain
+ * ====================================================================== */
+
+/* A joint can bend the chain when it has three distinct rotation channels. */
+static bool has_full_rotation(const bvh_joint *joint)
+{
+    int axes = 0;
+    for (int c = 0; c < joint->channel_count; c++)
+        if (joint->channels[c] >= BVH_XROTATION)
+            axes |= 1 << (joint->channels[c] - BVH_XROTATION);
+    return axes == 7;
+}
+
+static int depth_of(const bvh_clip *clip, int j)
+{
+    int depth = 0;
+    for (int p = clip->joints[j].parent; p >= 0; p = clip->joints[p].parent)
+        depth++;
+    return depth;
+}
+
+void ik_chain_free(ik_chain *chain)
+{
+    if (chain == NULL)
+        return;
+    free(chain->path);
+    free(chain->pivot_joint);
+    free(chain->pivot_parent_frame);
+    free(chain->pivot_child_frame);
+    free(chain->pivot_climbing);
+    free(chain->joint_body);
+    free(chain->global_positions);
+    free(chain->global_orientations);
+    free(chain->points);
+    free(chain->points0);
+    free(chain->link_lengths);
+    free(chain->body_rotations);
+    free(chain->work);
+    free(chain->pivot_limit);
+    free(chain);
+}
+
+int ik_chain_new(const bvh_clip *clip, int start_joint, int end_joint, ik_chain **chain_out,
+                 bvhd_error *err)
+{
+    *chain_out = NULL;
+    int joints = clip->joint_count;
+    if (start_joint < 0 || start_joint >= joints || end_joint < 0 || end_joint >= joints)
+        return bvhd_error_set(err, BVHD_E_NOT_FOUND, 0, 0, "joint index out of range");
+    if (start_joint == end_joint)
+        return bvhd_error_set(err, BVHD_E_ARGUMENT, 0, 0,
+                              "start and end are the same joint '%s'",
+                              clip->joints[start_joint].name);
+
+    /* the path: climb from the deeper joint until both meet */
+    int a = start_joint, b = end_joint;
+    int da = depth_of(clip, a), db = depth_of(clip, b);
+    int up_count = 0, down_count = 0;
+    int *up = malloc((size_t)(da + 1) * sizeof *up);     /* start .. turn */
+    int *down = malloc((size_t)(db + 1) * sizeof *down); /* end .. turn (reversed) */
+    if (up == NULL || down == NULL) {
+        free(up);
+        free(down);
+        return bvhd_error_set(err, BVHD_E_NOMEM, 0, 0, "out of memory");
+    }
+    while (da > db) { up[up_count++] = a; a = clip->joints[a].parent; da--; }
+    while (db > da) { down[down_count++] = b; b = clip->joints[b].parent; db--; }
+    while (a != b && a >= 0 && b >= 0) {
+        up[up_count++] = a;
+        down[down_count++] = b;
+        a = clip->joints[a].parent;
+        b = clip->joints[b].parent;
+    }
+    if (a < 0 || b < 0 || a != b) {
+        free(up);
+        free(down);
+        return bvhd_error_set(err, BVHD_E_ARGUMENT, 0, 0,
+                              "'%s' and '%s' are in different skeletons (no path between them)",
+                              clip->joints[start_joint].name, clip->joints[end_joint].name);
+    }
+    up[up_count++] = a; /* the turning point */
+
+    ik_chain *chain = calloc(1, sizeof *chain);
+    if (chain == NULL) {
+        free(up);
+        free(down);
+        return bvhd_error_set(err, BVHD_E_NOMEM, 0, 0, "out of memory");
+    }
+    chain->clip = clip;
+    int n = up_count + down_count; /* path joints */
+    chain->path_count = n;
+    chain->path = malloc((size_t)n * sizeof *chain->path);
+    chain->joint_body = malloc((size_t)joints * sizeof *chain->joint_body);
+    chain->global_positions = malloc((size_t)joints * 3 * sizeof(double));
+    chain->global_orientations = malloc((size_t)joints * 4 * sizeof(double));
+    size_t p_max = (size_t)n;
+    chain->pivot_joint = malloc(p_max * sizeof(int));
+    chain->pivot_parent_frame = malloc(p_max * sizeof(int));
+    chain->pivot_child_frame = malloc(p_max * sizeof(int));
+    chain->pivot_climbing = malloc(p_max * sizeof(bool));
+    chain->points = malloc((p_max + 1) * 3 * sizeof(double));
+    chain->points0 = malloc((p_max + 1) * 3 * sizeof(double));
+    chain->link_lengths = malloc(p_max * sizeof(double));
+    chain->body_rotations = malloc(p_max * 4 * sizeof(double));
+    chain->work = malloc((p_max * 12 + 16) * sizeof(double));
+    chain->pivot_limit = malloc(p_max * sizeof(ik_limit *));
+    if (!chain->path || !chain->joint_body || !chain->global_positions ||
+        !chain->global_orientations || !chain->pivot_joint || !chain->pivot_parent_frame ||
+        !chain->pivot_child_frame || !chain->pivot_climbing || !chain->points ||
+        !chain->points0 || !chain->link_lengths || !chain->body_rotations || !chain->work ||
+        !chain->pivot_limit) {
+        free(up);
+        free(down);
+        ik_chain_free(chain);
+        return bvhd_error_set(err, BVHD_E_NOMEM, 0, 0, "out of memory");
+    }
+    for (int i = 0; i < up_count; i++)
+        chain->path[i] = up[i];
+    for (int i = 0; i < down_count; i++)
+        chain->path[up_count + i] = down[down_count - 1 - i];
+    int turn = up_count - 1;
+    chain->turn = turn;
+    free(up);
+    free(down);
+
+    /* pivots: path index k bends the chain when its joint has a full
+     * rotation, it is not the end, and it is not the turning point of a
+     * path that climbs and then descends */
+    int *segment_body = malloc((size_t)n * sizeof *segment_body);
+    if (segment_body == NULL) {
+        ik_chain_free(chain);
+        return bvhd_error_set(err, BVHD_E_NOMEM, 0, 0, "out of memory");
+    }
+    int pivots = 0;
+    for (int k = 0; k < n - 1; k++) {
+        int joint = chain->path[k];
+        bool middle_turn = k == turn && k > 0;
+        if (!middle_turn && has_full_rotation(&clip->joints[joint])) {
+            chain->pivot_joint[pivots] = joint;
+            if (k < turn) { /* climbing: the DOF is this joint's rotation in its parent */
+                chain->pivot_climbing[pivots] = true;
+                chain->pivot_parent_frame[pivots] = chain->path[k + 1];
+                chain->pivot_child_frame[pivots] = joint;
+            } else {
+                chain->pivot_climbing[pivots] = false;
+                chain->pivot_parent_frame[pivots] = clip->joints[joint].parent;
+                chain->pivot_child_frame[pivots] = joint;
+            }
+            pivots++;
+        }
+        segment_body[k] = pivots - 1; /* segment k moves with the last pivot at or before k */
+    }
+    chain->pivot_count = pivots;
+    if (pivots == 0) {
+        free(segment_body);
+        ik_chain_free(chain);
+        return bvhd_error_set(err, BVHD_E_ARGUMENT, 0, 0,
+                              "no joint between '%s' and '%s' can rotate (no rotation channels)",
+                              clip->joints[start_joint].name, clip->joints[end_joint].name);
+    }
+
+    /* body of each joint's frame */
+    for (int j = 0; j < joints; j++)
+        chain->joint_body[j] = -2; /* unassigned */
+    for (int a_index = 0; a_index < n; a_index++) {
+        int segment;
+        if (a_index < turn)
+            segment = a_index - 1;
+        else if (a_index == turn)
+            segment = turn == 0 ? 0 : turn - 1;
+        else
+            segment = a_index < n - 1 ? a_index : n - 2;
+        chain->joint_body[chain->path[a_index]] = segment < 0 ? -1 : segment_body[segment];
+    }
+    /* the turning point's ancestors (and what hangs on them) move with it,
+     * unless the path never climbs, in which case they are fixed */
+    int turn_joint = chain->path[turn];
+    int above_body = turn == 0 ? -1 : chain->joint_body[turn_joint];
+    for (int p = clip->joints[turn_joint].parent; p >= 0; p = clip->joints[p].parent)
+        chain->joint_body[p] = above_body;
+    for (int j = 0; j < joints; j++) {
+        if (chain->joint_body[j] != -2)
+            continue;
+        int parent = clip->joints[j].parent;
+        /* parents come first, so the parent is assigned; a root of another
+         * skeleton (parent -1) stays fixed */
+        chain->joint_body[j] = parent < 0 ? -1 : chain->joint_body[parent];
+    }
+    free(segment_body);
+    *chain_out = chain;
+    return 0;
+}
+
+const int *ik_chain_joints(const ik_chain *chain, int *count_out)
+{
+    *count_out = chain->path_count;
+    return chain->path;
+}
+
+int ik_chain_pivot_count(const ik_chain *chain)
+{
+    return chain->pivot_count;
+}
+
+double ik_chain_length(const ik_chain *chain)
+{
+    return chain->length;
+}
+
+/* ======================================================================
+ * helpers for solvers
+ * ====================================================================== */
+
+void ik_rotate_bodies(ik_chain *chain, int i, const double dq[4])
+{
+    int p = chain->pivot_count;
+    const double *pivot = chain->points + 3 * i;
+    for (int m = i; m < p; m++)
+        quat_mul(chain->body_rotations + 4 * m, dq, chain->body_rotations + 4 * m);
+    for (int m = i + 1; m <= p; m++) {
+        double *z = chain->points + 3 * m;
+        double rel[3];
+        vec3_sub(rel, z, pivot);
+        quat_rotate(rel, dq, rel);
+        vec3_add(z, pivot, rel);
+    }
+}
+
+void ik_points_from_rotations(ik_chain *chain)
+{
+    for (int i = 0; i < chain->pivot_count; i++) {
+        double link[3];
+        vec3_sub(link, chain->points0 + 3 * (i + 1), chain->points0 + 3 * i);
+        quat_rotate(link, chain->body_rotations + 4 * i, link);
+        vec3_add(chain->points + 3 * (i + 1), chain->points + 3 * i, link);
+    }
+}
+
+void ik_rotations_from_points(ik_chain *chain)
+{
+    double previous[4];
+    quat_identity(previous);
+    for (int i = 0; i < chain->pivot_count; i++) {
+        double old_link[3], new_link[3], swing[4];
+        vec3_sub(old_link, chain->points0 + 3 * (i + 1), chain->points0 + 3 * i);
+        quat_rotate(old_link, previous, old_link);
+        vec3_sub(new_link, chain->points + 3 * (i + 1), chain->points + 3 * i);
+        if (vec3_length(old_link) > 0.0 && vec3_length(new_link) > 0.0)
+            quat_from_to(swing, old_link, new_link);
+        else
+            quat_identity(swing);
+        double *w = chain->body_rotations + 4 * i;
+        quat_mul(w, swing, previous);
+        quat_normalize(w, w);
+        quat_copy(previous, w);
+    }
+}
+
+double ik_end_error(const ik_chain *chain, const double target[3])
+{
+    return vec3_distance(chain->points + 3 * chain->pivot_count, target);
+}
+
+bool ik_record(const ik_chain *chain, const double target[3], int iteration, double tolerance,
+               ik_result *result)
+{
+    double error = ik_end_error(chain, target);
+    if (result->trace)
+        result->trace[iteration] = error;
+    result->iterations = iteration + 1;
+    result->error = error;
+    result->reached = error <= tolerance;
+    return result->reached;
+}
+
+/* World rotation of a joint's frame under the current body rotations. */
+static void frame_world(const ik_chain *chain, int joint, double out[4])
+{
+    int body = chain->joint_body[joint];
+    const double *q = chain->global_orientations + 4 * joint;
+    if (body < 0)
+        quat_copy(out, q);
+    else
+        quat_mul(out, chain->body_rotations + 4 * body, q);
+}
+
+/* Clamp a local rotation into a limit; true when it changed. */
+static bool clamp_rotation(const bvh_joint *joint, const ik_limit *limit, double r[4])
+{
+    bool changed = false;
+    if (limit->has_euler_range) {
+        euler_order order = {{0, 1, 2}};
+        int axes = 0, used = 0;
+        for (int c = 0; c < joint->channel_count; c++)
+            if (joint->channels[c] >= BVH_XROTATION) {
+                int axis = joint->channels[c] - BVH_XROTATION;
+                if (axes < 3 && !(used & (1 << axis))) {
+                    order.axis[axes++] = (unsigned char)axis;
+                    used |= 1 << axis;
+                }
+            }
+        double angles[3];
+        quat_to_euler_deg(angles, r, &order);
+        for (int k = 0; k < 3; k++) {
+            double lo = limit->euler_min_deg[k], hi = limit->euler_max_deg[k];
+            if (angles[k] < lo) { angles[k] = lo; changed = true; }
+            if (angles[k] > hi) { angles[k] = hi; changed = true; }
+        }
+        if (changed)
+            quat_from_euler_deg(r, &order, angles);
+    }
+    if (limit->max_angle_deg > 0.0) {
+        if (r[3] < 0.0) {
+            r[0] = -r[0]; r[1] = -r[1]; r[2] = -r[2]; r[3] = -r[3];
+        }
+        double angle = 2.0 * acos(r[3] > 1.0 ? 1.0 : r[3]) * BVHD_RAD_TO_DEG;
+        if (angle > limit->max_angle_deg) {
+            double identity[4] = {0.0, 0.0, 0.0, 1.0};
+            double keep[4];
+            quat_copy(keep, r);
+            quat_slerp(r, identity, keep, limit->max_angle_deg / angle);
+            changed = true;
+        }
+    }
+    return changed;
+}
+
+bool ik_limit_pivot(ik_chain *chain, int i)
+{
+    const ik_limit *limit = chain->pivot_limit[i];
+    if (limit == NULL)
+        return false;
+    int parent = chain->pivot_parent_frame[i], child = chain->pivot_child_frame[i];
+    double qp[4], qc[4], inv[4], local[4];
+    if (parent >= 0) {
+        frame_world(chain, parent, qp);
+    } else {
+        quat_identity(qp);
+    }
+    frame_world(chain, child, qc);
+    quat_conjugate(inv, qp);
+    quat_mul(local, inv, qc);
+    quat_normalize(local, local);
+    if (!clamp_rotation(&chain->clip->joints[chain->pivot_joint[i]], limit, local))
+        return false;
+    /* the new W_i that realises the clamped local rotation */
+    double w_new[4], t[4], inv_q[4];
+    if (!chain->pivot_climbing[i]) {
+        /* child frame on body i: W_i Q_c = Q'_p · R  =>  W_i = Q'_p R Q_c^-1 */
+        quat_mul(t, qp, local);
+        quat_conjugate(inv_q, chain->global_orientations + 4 * child);
+        quat_mul(w_new, t, inv_q);
+    } else {
+        /* parent frame on body i: W_i Q_p = Q'_c · R^-1  =>  W_i = Q'_c R^-1 Q_p^-1 */
+        double r_inv[4];
+        quat_conjugate(r_inv, local);
+        quat_mul(t, qc, r_inv);
+        quat_conjugate(inv_q, chain->global_orientations + 4 * parent);
+        quat_mul(w_new, t, inv_q);
+    }
+    double correction[4], w_inv[4];
+    quat_conjugate(w_inv, chain->body_rotations + 4 * i);
+    quat_mul(correction, w_new, w_inv);
+    quat_normalize(correction, correction);
+    ik_rotate_bodies(chain, i, correction);
+    return true;
+}
+
+void ik_limit_all(ik_chain *chain)
+{
+    for (int i = 0; i < chain->pivot_count; i++)
+        ik_limit_pivot(chain, i);
+}
+
+/* ======================================================================
+ * the solve
+ * ====================================================================== */
+
+int ik_solve(ik_chain *chain, const ik_options *options, const double *in_rotations,
+             const double *in_translations, const double target[3], double *out_rotations,
+             double *out_translations, ik_result *result, bvhd_error *err)
+{
+    const bvh_clip *clip = chain->clip;
+    int joints = clip->joint_count;
+    ik_options defaults = {0};
+    if (options == NULL)
+        options = &defaults;
+    if (!(isfinite(target[0]) && isfinite(target[1]) && isfinite(target[2])))
+        return bvhd_error_set(err, BVHD_E_ARGUMENT, 0, 0, "the target is not a finite point");
+    if ((unsigned)options->solver >= IK_SOLVER_COUNT)
+        return bvhd_error_set(err, BVHD_E_ARGUMENT, 0, 0, "unknown solver");
+    int max_iterations = options->max_iterations ? options->max_iterations : IK_DEFAULT_ITERATIONS;
+    if (max_iterations < 1 || max_iterations > IK_MAX_ITERATIONS)
+        return bvhd_error_set(err, BVHD_E_ARGUMENT, 0, 0, "iterations must be 1 .. %d",
+                              IK_MAX_ITERATIONS);
+    if (options->has_pole &&
+        !(isfinite(options->pole[0]) && isfinite(options->pole[1]) && isfinite(options->pole[2])))
+        return bvhd_error_set(err, BVHD_E_ARGUMENT, 0, 0, "the pole is not a finite point");
+    if (!isfinite(options->tolerance) || !isfinite(options->damping) || options->damping < 0.0)
+        return bvhd_error_set(err, BVHD_E_ARGUMENT, 0, 0, "tolerance and damping must be finite");
+
+    /* the input pose and the chain's points in it */
+    fk_pose(clip, in_rotations, in_translations, chain->global_positions,
+            chain->global_orientations);
+    chain->length = 0.0;
+    for (int k = 0; k + 1 < chain->path_count; k++)
+        chain->length += vec3_distance(chain->global_positions + 3 * chain->path[k + 1],
+                                       chain->global_positions + 3 * chain->path[k]);
+    int p = chain->pivot_count;
+    for (int i = 0; i < p; i++)
+        vec3_copy(chain->points0 + 3 * i, chain->global_positions + 3 * chain->pivot_joint[i]);
+    vec3_copy(chain->points0 + 3 * p,
+              chain->global_positions + 3 * chain->path[chain->path_count - 1]);
+    memcpy(chain->points, chain->points0, (size_t)(p + 1) * 3 * sizeof(double));
+    for (int i = 0; i < p; i++) {
+        chain->link_lengths[i] = vec3_distance(chain->points0 + 3 * (i + 1), chain->points0 + 3 * i);
+        quat_identity(chain->body_rotations + 4 * i);
+        chain->pivot_limit[i] = NULL;
+    }
+    for (int l = 0; l < options->limit_count; l++)
+        for (int i = 0; i < p; i++)
+            if (options->limits[l].joint == chain->pivot_joint[i])
+                chain->pivot_limit[i] = &options->limits[l];
+
+    double tolerance = options->tolerance > 0.0 ? options->tolerance : 1e-3 * chain->length;
+    result->tolerance = tolerance;
+    result->iterations = 0;
+    result->error = ik_end_error(chain, target);
+    result->reached = result->error <= tolerance;
+
+    switch (options->solver) {
+    case IK_CCD:
+        ik_solve_ccd(chain, options, target, max_iterations, tolerance, result);
+        break;
+    case IK_FABRIK:
+        ik_solve_fabrik(chain, options, target, max_iterations, tolerance, result);
+        break;
+    case IK_DLS:
+        ik_solve_dls(chain, options, target, max_iterations, tolerance, result);
+        break;
+    case IK_TWO_BONE:
+        if (ik_solve_two_bone(chain, options, target, tolerance, result))
+            return bvhd_error_set(err, BVHD_E_ARGUMENT, 0, 0,
+                                  "two_bone needs a chain of exactly three joints whose first two "
+                                  "can rotate (this chain has %d joints, %d of them rotating)",
+                                  chain->path_count, chain->pivot_count);
+        break;
+    default:
+        break;
+    }
+
+    /* back to a pose: every frame turned by its body, local rotations
+     * re-expressed from the new world frames, roots moved with their body */
+    memcpy(out_translations, in_translations, (size_t)joints * 3 * sizeof(double));
+    for (int j = 0; j < joints; j++) {
+        double qj[4];
+        frame_world(chain, j, qj);
+        int parent = clip->joints[j].parent;
+        if (parent < 0) {
+            quat_normalize(out_rotations + 4 * j, qj);
+            int body = chain->joint_body[j];
+            if (body >= 0) {
+                double rel[3];
+                vec3_sub(rel, chain->global_positions + 3 * j, chain->points0 + 3 * body);
+                quat_rotate(rel, chain->body_rotations + 4 * body, rel);
+                vec3_add(out_translations + 3 * j, chain->points + 3 * body, rel);
+            }
+        } else {
+            double qp[4], inv[4];
+            frame_world(chain, parent, qp);
+            quat_conjugate(inv, qp);
+            quat_mul(out_rotations + 4 * j, inv, qj);
+            quat_normalize(out_rotations + 4 * j, out_rotations + 4 * j);
+        }
+    }
+    /* a moved root must have channels that can carry the move */
+    for (int j = 0; j < joints; j++) {
+        if (clip->joints[j].parent >= 0 || chain->joint_body[j] < 0)
+            continue;
+        int axes = 0;
+        for (int c = 0; c < clip->joints[j].channel_count; c++)
+            if (clip->joints[j].channels[c] < BVH_XROTATION)
+                axes |= 1 << clip->joints[j].channels[c];
+        double moved = vec3_distance(out_translations + 3 * j, in_translations + 3 * j);
+        if (axes != 7 && moved > 1e-9 * (chain->length > 0 ? chain->length : 1.0))
+            return bvhd_error_set(err, BVHD_E_ARGUMENT, 0, 0,
+                                  "the chain moves root '%s', which has no position channels",
+                                  clip->joints[j].name);
+        double dot = fabs(vec3_dot(out_rotations + 4 * j, in_rotations + 4 * j) +
+                          out_rotations[4 * j + 3] * in_rotations[4 * j + 3]);
+        if (!has_full_rotation(&clip->joints[j]) && dot < 1.0 - 1e-12)
+            return bvhd_error_set(err, BVHD_E_ARGUMENT, 0, 0,
+                                  "the chain turns root '%s', which has no rotation channels",
+                                  clip->joints[j].name);
+    }
+    return 0;
+}

@@ -1,0 +1,85 @@
+/* ik_dls.c - Jacobian damped least squares.
+ *
+ * Each pivot has three rotational degrees of freedom about the world axes
+ * through it; the Jacobian column of axis e at pivot i is e × r_i with
+ * r_i = end - Z_i. The step is Δθ = Jᵀ (J Jᵀ + λ² I)⁻¹ e, with the error e
+ * clamped to a fraction of the chain's reach. Because the columns of pivot
+ * i are the rows of the cross-product matrix of r_i,
+ *     J Jᵀ = Σ_i (|r_i|² I − r_i r_iᵀ)   and   Δθ_i = r_i × y,
+ * so a step costs O(p) with one 3×3 solve. λ = damping × chain length
+ * (damping 0.05 by default). The rotations are applied from the end back
+ * to the base, so each pivot turns about its current position.
+ */
+#include "ik_internal.h"
+
+#include <math.h>
+
+#include "quat.h"
+
+/* Solve the symmetric positive definite 3×3 system a·x = b (Cramer). */
+static int solve3(const double a[9], const double b[3], double x[3])
+{
+    double c00 = a[4] * a[8] - a[5] * a[7];
+    double c01 = a[5] * a[6] - a[3] * a[8];
+    double c02 = a[3] * a[7] - a[4] * a[6];
+    double det = a[0] * c00 + a[1] * c01 + a[2] * c02;
+    if (!(fabs(det) > 1e-300))
+        return -1;
+    double inv[9] = {
+        c00, a[2] * a[7] - a[1] * a[8], a[1] * a[5] - a[2] * a[4],
+        c01, a[0] * a[8] - a[2] * a[6], a[2] * a[3] - a[0] * a[5],
+        c02, a[1] * a[6] - a[0] * a[7], a[0] * a[4] - a[1] * a[3],
+    };
+    for (int r = 0; r < 3; r++)
+        x[r] = (inv[3 * r] * b[0] + inv[3 * r + 1] * b[1] + inv[3 * r + 2] * b[2]) / det;
+    return 0;
+}
+
+void ik_solve_dls(ik_chain *chain, const ik_options *options, const double target[3],
+                  int max_iterations, double tolerance, ik_result *result)
+{
+    if (result->reached)
+        return;
+    int p = chain->pivot_count;
+    double reach = 0.0;
+    for (int i = 0; i < p; i++)
+        reach += chain->link_lengths[i];
+    double damping = options->damping > 0.0 ? options->damping : 0.05;
+    double lambda = damping * (chain->length > 0.0 ? chain->length : 1.0);
+    double max_step = 0.25 * (reach > 0.0 ? reach : 1.0);
+    const double *end = chain->points + 3 * p;
+    for (int iteration = 0; iteration < max_iterations; iteration++) {
+        double e[3];
+        vec3_sub(e, target, end);
+        double le = vec3_length(e);
+        if (le > max_step)
+            vec3_scale(e, e, max_step / le);
+        double a[9] = {lambda * lambda, 0, 0, 0, lambda * lambda, 0, 0, 0, lambda * lambda};
+        for (int i = 0; i < p; i++) {
+            double r[3];
+            vec3_sub(r, end, chain->points + 3 * i);
+            double rr = vec3_dot(r, r);
+            for (int row = 0; row < 3; row++)
+                for (int col = 0; col < 3; col++)
+                    a[3 * row + col] += (row == col ? rr : 0.0) - r[row] * r[col];
+        }
+        double y[3];
+        if (solve3(a, e, y) == 0) {
+            for (int i = p - 1; i >= 0; i--) {
+                double r[3], omega[3];
+                vec3_sub(r, end, chain->points + 3 * i);
+                vec3_cross(omega, r, y);
+                double angle = vec3_length(omega);
+                if (angle < 1e-15)
+                    continue;
+                double axis[3], dq[4];
+                vec3_scale(axis, omega, 1.0 / angle);
+                quat_from_axis_angle(dq, axis, angle);
+                ik_rotate_bodies(chain, i, dq);
+            }
+            ik_limit_all(chain);
+        }
+        if (ik_record(chain, target, iteration, tolerance, result))
+            return;
+    }
+}

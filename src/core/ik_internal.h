@@ -1,0 +1,81 @@
+/* ik_internal.h - the chain representation shared by ik_chain.c and the
+ * solver files (ik_ccd.c, ik_fabrik.c, ik_dls.c, ik_two_bone.c). Not part
+ * of the public API.
+ *
+ * A solve works on the pivot points Z_0 .. Z_p (Z_p is the end joint) and
+ * the world rotation W_i of each body i (0 .. p-1) relative to the input
+ * pose. Body i hangs on pivot i: a world point x of body i moves to
+ *     x' = Z'_i + W_i (x - Z0_i),
+ * where Z0 are the points of the input pose. Everything before pivot 0 is
+ * fixed (body -1, W = I).
+ */
+#ifndef BVHD_CORE_IK_INTERNAL_H
+#define BVHD_CORE_IK_INTERNAL_H
+
+#include "ik.h"
+
+struct ik_chain {
+    const bvh_clip *clip;
+    int path_count;          /* joints on the path, base to end */
+    int *path;
+    int turn;                /* path index of the turning point (nearest common ancestor) */
+    int pivot_count;         /* p */
+    int *pivot_joint;        /* joint index of each pivot */
+    int *pivot_parent_frame; /* the pivot's DOF is R = Q[parent_frame]^-1 · Q[child_frame] */
+    int *pivot_child_frame;
+    bool *pivot_climbing;    /* true: the parent frame is on the moving side (climbing part) */
+    int *joint_body;         /* body of each joint's frame, -1 fixed */
+    double length;           /* path length in the input pose */
+
+    /* per-solve scratch, sized at ik_chain_new */
+    double *global_positions;    /* joint_count × 3, FK of the input pose */
+    double *global_orientations; /* joint_count × 4 */
+    double *points;              /* (p + 1) × 3: Z, current */
+    double *points0;             /* (p + 1) × 3: Z0, input pose */
+    double *link_lengths;        /* p: |Z0_{i+1} - Z0_i| */
+    double *body_rotations;      /* p × 4: W_i */
+    double *work;                /* solver scratch: 12 × p doubles */
+    const ik_limit **pivot_limit;/* p: the limit on each pivot's joint, or NULL */
+};
+
+/* Turn bodies i .. p-1 by the world rotation dq about Z_i: W_m = dq·W_m and
+ * Z_m = Z_i + dq (Z_m - Z_i) for m > i. */
+void ik_rotate_bodies(ik_chain *chain, int i, const double dq[4]);
+
+/* Recompute Z_1 .. Z_p from the body rotations: Z_{i+1} = Z_i + W_i·(Z0_{i+1} - Z0_i). */
+void ik_points_from_rotations(ik_chain *chain);
+
+/* Set each W_i to the rotation that carries link i of the input pose onto
+ * the current Z_{i+1} - Z_i with the least change from W_{i-1} (no twist
+ * added), for solvers that move points (FABRIK). */
+void ik_rotations_from_points(ik_chain *chain);
+
+/* Clamp pivot i's local rotation into its limit (if any), turning the
+ * bodies from i on to match. Returns true when it changed anything. */
+bool ik_limit_pivot(ik_chain *chain, int i);
+
+/* Apply every pivot's limit, base to end. */
+void ik_limit_all(ik_chain *chain);
+
+/* Distance from the end point Z_p to the target. */
+double ik_end_error(const ik_chain *chain, const double target[3]);
+
+/* The solvers. Each starts from Z = Z0, W = I, runs at most max_iterations
+ * iterations, writes the error after each into result->trace (when set),
+ * and sets result->iterations, error and reached against `tolerance`. */
+void ik_solve_ccd(ik_chain *chain, const ik_options *options, const double target[3],
+                  int max_iterations, double tolerance, ik_result *result);
+void ik_solve_fabrik(ik_chain *chain, const ik_options *options, const double target[3],
+                     int max_iterations, double tolerance, ik_result *result);
+void ik_solve_dls(ik_chain *chain, const ik_options *options, const double target[3],
+                  int max_iterations, double tolerance, ik_result *result);
+/* Returns 0, or BVHD_E_ARGUMENT when the chain is not two bones. */
+int ik_solve_two_bone(ik_chain *chain, const ik_options *options, const double target[3],
+                      double tolerance, ik_result *result);
+
+/* Record the error of iteration `iteration` (0-based) and return whether
+ * it is within tolerance. */
+bool ik_record(const ik_chain *chain, const double target[3], int iteration, double tolerance,
+               ik_result *result);
+
+#endif

@@ -1,0 +1,123 @@
+/* ik_two_bone.c - the analytic two-bone solution (hip–knee–ankle,
+ * shoulder–elbow–wrist).
+ *
+ * For a chain of three joints base, middle, end with bone lengths a and b
+ * and a target at distance d from the base (clamped to [|a−b|, a+b]):
+ *   1. bend the middle joint in the chain's current plane (a hinge about
+ *      the plane's normal) until the base→end distance is d — the law of
+ *      cosines gives the interior angle, cos θ = (a² + b² − d²) / (2ab);
+ *   2. swing the base so the end lies on the base→target ray;
+ *   3. with a pole, twist about the base→target axis so the middle joint
+ *      points toward the pole.
+ * An unreachable target straightens the chain along the ray. One pass:
+ * the trace has one entry. Limits, if any, are applied at the end.
+ */
+#include "ik_internal.h"
+
+#include <math.h>
+
+#include "quat.h"
+
+/* Any unit vector perpendicular to unit vector v. */
+static void perpendicular(double out[3], const double v[3])
+{
+    double ref[3] = {1.0, 0.0, 0.0};
+    if (fabs(v[0]) > 0.9)
+        vec3_set(ref, 0.0, 1.0, 0.0);
+    vec3_cross(out, v, ref);
+    vec3_scale(out, out, 1.0 / vec3_length(out));
+}
+
+int ik_solve_two_bone(ik_chain *chain, const ik_options *options, const double target[3],
+                      double tolerance, ik_result *result)
+{
+    if (chain->path_count != 3 || chain->pivot_count != 2)
+        return BVHD_E_ARGUMENT;
+    double *z0 = chain->points, *z1 = chain->points + 3, *z2 = chain->points + 6;
+    double a = chain->link_lengths[0], b = chain->link_lengths[1];
+    double to_target[3];
+    vec3_sub(to_target, target, z0);
+    double d = vec3_length(to_target);
+    double lo = fabs(a - b), hi = a + b;
+    double dc = d < lo ? lo : d > hi ? hi : d;
+
+    /* 1. the hinge at the middle joint */
+    double u0[3], lower[3];
+    vec3_sub(u0, z0, z1);
+    vec3_sub(lower, z2, z1);
+    if (a > 1e-12 && b > 1e-12) {
+        vec3_scale(u0, u0, 1.0 / a);
+        double v[3];
+        vec3_scale(v, u0, vec3_dot(lower, u0));
+        vec3_sub(v, lower, v);
+        double lv = vec3_length(v);
+        if (lv < 1e-9 * b) {
+            /* straight chain: bend toward the pole, else any perpendicular */
+            if (options->has_pole) {
+                vec3_sub(v, options->pole, z1);
+                double t[3];
+                vec3_scale(t, u0, vec3_dot(v, u0));
+                vec3_sub(v, v, t);
+                lv = vec3_length(v);
+            }
+            if (lv < 1e-9 * b) {
+                perpendicular(v, u0);
+                lv = 1.0;
+            }
+        }
+        vec3_scale(v, v, 1.0 / lv);
+        double cos_theta = (a * a + b * b - dc * dc) / (2.0 * a * b);
+        cos_theta = cos_theta < -1.0 ? -1.0 : cos_theta > 1.0 ? 1.0 : cos_theta;
+        double sin_theta = sqrt(1.0 - cos_theta * cos_theta);
+        double wanted[3] = {
+            cos_theta * u0[0] + sin_theta * v[0],
+            cos_theta * u0[1] + sin_theta * v[1],
+            cos_theta * u0[2] + sin_theta * v[2],
+        };
+        double dq[4];
+        quat_from_to(dq, lower, wanted);
+        ik_rotate_bodies(chain, 1, dq);
+    }
+
+    /* 2. swing the base onto the target ray */
+    double to_end[3];
+    vec3_sub(to_end, z2, z0);
+    double axis_dir[3];
+    if (d > 1e-12) {
+        vec3_scale(axis_dir, to_target, 1.0 / d);
+        if (vec3_length(to_end) > 1e-12) {
+            double dq[4];
+            quat_from_to(dq, to_end, to_target);
+            ik_rotate_bodies(chain, 0, dq);
+        }
+    } else {
+        double le = vec3_length(to_end);
+        if (le > 1e-12)
+            vec3_scale(axis_dir, to_end, 1.0 / le);
+        else
+            vec3_set(axis_dir, 0.0, 1.0, 0.0);
+    }
+
+    /* 3. twist toward the pole */
+    if (options->has_pole) {
+        double knee[3], pole[3], t[3];
+        vec3_sub(knee, z1, z0);
+        vec3_scale(t, axis_dir, vec3_dot(knee, axis_dir));
+        vec3_sub(knee, knee, t);
+        vec3_sub(pole, options->pole, z0);
+        vec3_scale(t, axis_dir, vec3_dot(pole, axis_dir));
+        vec3_sub(pole, pole, t);
+        if (vec3_length(knee) > 1e-12 && vec3_length(pole) > 1e-12) {
+            double c[3];
+            vec3_cross(c, knee, pole);
+            double angle = atan2(vec3_dot(c, axis_dir), vec3_dot(knee, pole));
+            double dq[4];
+            quat_from_axis_angle(dq, axis_dir, angle);
+            ik_rotate_bodies(chain, 0, dq);
+        }
+    }
+    ik_limit_all(chain);
+    ik_record(chain, target, 0, tolerance, result);
+    (void)z2;
+    return 0;
+}
