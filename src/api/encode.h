@@ -16,8 +16,8 @@
 
 #include "core/bvh.h"
 
-/* Flags for json_dump*: compact, 10 significant digits per number. */
-#define API_JSON_FLAGS (JSON_COMPACT | JSON_REAL_PRECISION(10))
+/* Flags for json_dump*: compact, 12 significant digits per number. */
+#define API_JSON_FLAGS (JSON_COMPACT | JSON_REAL_PRECISION(12))
 
 /* {"name","frames","frame_time","fps","duration","height","warnings",
  *  "joints":[{"name","parent","offset","channels","end_site"}]} */

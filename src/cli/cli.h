@@ -46,5 +46,7 @@ int cmd_info(int argc, char **argv);
 int cmd_fk(int argc, char **argv);
 int cmd_convert(int argc, char **argv);
 int cmd_keyframes(int argc, char **argv);
+int cmd_ik(int argc, char **argv);
+int cmd_ik_compare(int argc, char **argv);
 
 #endif

@@ -12,6 +12,8 @@ static const struct {
     {"info", cmd_info, "print a clip's skeleton and timing as JSON"},
     {"fk", cmd_fk, "print joint positions and orientations (forward kinematics)"},
     {"convert", cmd_convert, "re-export a clip as BVH"},
+    {"ik", cmd_ik, "move a joint to a target: solve one IK chain"},
+    {"ik-compare", cmd_ik_compare, "compare IK solvers, chains, targets and iterations in a table"},
     {"keyframes", cmd_keyframes, "interpolate a JSON keyframe spec into a BVH clip"},
 };
 
