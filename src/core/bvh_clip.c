@@ -131,10 +131,20 @@ static inline void joint_from_channels(const bvh_joint *joint, const double *row
         if (channel < 3) {
             translation[channel] = values[c];
         } else {
+            /* rotation · (s·axis, c), written out for a single-axis factor */
             double half = 0.5 * values[c] * BVHD_DEG_TO_RAD;
-            double r[4] = {0.0, 0.0, 0.0, cos(half)};
-            r[channel - 3] = sin(half);
-            quat_mul(rotation, rotation, r);
+            double s = sin(half), k = cos(half);
+            double x = rotation[0], y = rotation[1], z = rotation[2], w = rotation[3];
+            if (channel == BVH_XROTATION) {
+                rotation[0] = w * s + x * k; rotation[1] = y * k + z * s;
+                rotation[2] = z * k - y * s; rotation[3] = w * k - x * s;
+            } else if (channel == BVH_YROTATION) {
+                rotation[0] = x * k - z * s; rotation[1] = w * s + y * k;
+                rotation[2] = x * s + z * k; rotation[3] = w * k - y * s;
+            } else {
+                rotation[0] = x * k + y * s; rotation[1] = y * k - x * s;
+                rotation[2] = w * s + z * k; rotation[3] = w * k - z * s;
+            }
         }
     }
 }

@@ -85,9 +85,21 @@ const char *number_parse(const char *text, const char *end, double *value)
     } else if (exponent < -360) {
         result = 0.0;
     } else {
+        /* exact long double powers of ten (10^27 still fits the 64-bit
+         * significand), applied in steps of at most 27 */
+        static const long double long_powers[28] = {
+            1e0L,  1e1L,  1e2L,  1e3L,  1e4L,  1e5L,  1e6L,  1e7L,  1e8L,  1e9L,
+            1e10L, 1e11L, 1e12L, 1e13L, 1e14L, 1e15L, 1e16L, 1e17L, 1e18L, 1e19L,
+            1e20L, 1e21L, 1e22L, 1e23L, 1e24L, 1e25L, 1e26L, 1e27L,
+        };
         long double m = (long double)mantissa;
-        long double scale = powl(10.0L, (long double)(exponent < 0 ? -exponent : exponent));
-        result = (double)(exponent < 0 ? m / scale : m * scale);
+        int remaining = exponent < 0 ? -exponent : exponent;
+        while (remaining > 0) {
+            int step = remaining > 27 ? 27 : remaining;
+            m = exponent < 0 ? m / long_powers[step] : m * long_powers[step];
+            remaining -= step;
+        }
+        result = (double)m;
     }
     *value = negative ? -result : result;
     return p;
