@@ -18,6 +18,7 @@ SAN     := -O1 -g -fno-omit-frame-pointer -fsanitize=address,undefined -fno-sani
 
 CORE_SRC := $(wildcard src/core/*.c)
 API_SRC  := $(wildcard src/api/*.c)
+SERVER_SRC := $(wildcard src/server/*.c)
 CLI_SRC  := $(wildcard src/cli/*.c)
 UNIT_SRC := $(wildcard tests/unit/test_*.c)
 API_TEST_SRC := $(wildcard tests/api/test_*.c)
@@ -27,7 +28,11 @@ API_TEST_SRC := $(wildcard tests/api/test_*.c)
 BVHD_SHARED_BVH ?= $(abspath $(CURDIR)/../shared/bvh)
 export BVHD_SHARED_BVH
 
-.PHONY: all test unit-test api-test e2e-test bench clean deps test-deps
+# ---- run the daemon on the default config (config/bvhd.json) ---------------------
+run: $(BUILD)/bvhd
+	$(BUILD)/bvhd serve --config config/bvhd.json
+
+.PHONY: run all test unit-test api-test e2e-test bench clean deps test-deps
 .DEFAULT_GOAL := all
 
 all: $(BUILD)/bvhd
@@ -59,11 +64,11 @@ rel_objs = $(patsubst %.c,$(BUILD)/rel/%.o,$(1))
 san_objs = $(patsubst %.c,$(BUILD)/san/%.o,$(1))
 
 # ---- the program -------------------------------------------------------------
-$(BUILD)/bvhd: $(call rel_objs,$(CORE_SRC) $(API_SRC) $(CLI_SRC))
-	$(CC) $(OPT) $^ $(PKG_LIBS) -lm -o $@
+$(BUILD)/bvhd: $(call rel_objs,$(CORE_SRC) $(API_SRC) $(SERVER_SRC) $(CLI_SRC))
+	$(CC) $(OPT) $^ $(PKG_LIBS) -lpthread -lm -o $@
 
-$(BUILD)/san/bvhd: $(call san_objs,$(CORE_SRC) $(API_SRC) $(CLI_SRC))
-	$(CC) $(SAN) $^ $(PKG_LIBS) -lm -o $@
+$(BUILD)/san/bvhd: $(call san_objs,$(CORE_SRC) $(API_SRC) $(SERVER_SRC) $(CLI_SRC))
+	$(CC) $(SAN) $^ $(PKG_LIBS) -lpthread -lm -o $@
 
 # ---- unit tests of the core: cmocka, libc and libm only ------------------------
 UNIT_BINS := $(patsubst tests/unit/%.c,$(BUILD)/san/tests/unit/%,$(UNIT_SRC))

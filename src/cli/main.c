@@ -14,6 +14,7 @@ static const struct {
     {"convert", cmd_convert, "re-export a clip as BVH"},
     {"ik", cmd_ik, "move a joint to a target: solve one IK chain"},
     {"ik-compare", cmd_ik_compare, "compare IK solvers, chains, targets and iterations in a table"},
+    {"serve", cmd_serve, "run the HTTP server (JSON API and the browser viewer)"},
     {"keyframes", cmd_keyframes, "interpolate a JSON keyframe spec into a BVH clip"},
 };
 

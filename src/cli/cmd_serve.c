@@ -1,0 +1,162 @@
+/* cmd_serve.c - bvhd serve: the daemon. */
+#include <getopt.h>
+#include <limits.h>
+#include <pthread.h>
+#include <signal.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <unistd.h>
+
+#include "cli/cli.h"
+#include "server/config.h"
+#include "server/http.h"
+#include "server/library.h"
+#include "server/metrics.h"
+#include "server/store.h"
+
+static const char serve_help[] =
+    "usage: bvhd serve [--config FILE] [--clips DIR] [--bind ADDR] [--port N]\n"
+    "                  [--ws-port N] [--web DIR] [--threads N]\n"
+    "\n"
+    "Serve the clips of a directory over HTTP (JSON API and the browser viewer).\n"
+    "With no --config, config/bvhd.json is read when it exists. Flags override\n"
+    "the file. The admin token for uploads comes from the config's admin_token\n"
+    "or the environment variable BVHD_ADMIN_TOKEN (never from a flag).\n"
+    "SIGINT or SIGTERM stops the server after in-flight requests finish.\n"
+    "\n"
+    "  --config FILE   JSON config file (see 'bvhd serve --help-config')\n"
+    "  --clips DIR     clips directory (config key clips_dir)\n"
+    "  --bind ADDR     listen address (bind)\n"
+    "  --port N        HTTP port, 0 for any free port (port)\n"
+    "  --ws-port N     WebSocket port (ws_port)\n"
+    "  --web DIR       static viewer directory (web_dir)\n"
+    "  --threads N     HTTP worker threads, 0 = one per core (threads)\n"
+    "  --help-config   list every config key with its default\n";
+
+static const char default_config_path[] = "config/bvhd.json";
+
+int cmd_serve(int argc, char **argv)
+{
+    static const struct option options[] = {
+        {"config", required_argument, NULL, 'c'}, {"clips", required_argument, NULL, 'C'},
+        {"bind", required_argument, NULL, 'b'},   {"port", required_argument, NULL, 'p'},
+        {"ws-port", required_argument, NULL, 'w'}, {"web", required_argument, NULL, 'W'},
+        {"threads", required_argument, NULL, 't'}, {"help", no_argument, NULL, 'h'},
+        {"help-config", no_argument, NULL, 'H'},  {NULL, 0, NULL, 0},
+    };
+    static const struct {
+        int flag;
+        const char *key;
+    } flag_keys[] = {{'C', "clips_dir"}, {'b', "bind"}, {'p', "port"}, {'w', "ws_port"},
+                     {'W', "web_dir"},   {'t', "threads"}};
+    const char *config_path = NULL;
+    struct {
+        const char *key, *value;
+    } overrides[16];
+    int override_count = 0;
+    optind = 1;
+    opterr = 0;
+    int c;
+    while ((c = getopt_long(argc, argv, ":h", options, NULL)) != -1) {
+        if (c == 'h') {
+            fputs(serve_help, stdout);
+            return CLI_EXIT_OK;
+        }
+        if (c == 'H') {
+            printf("config keys (JSON file; flags override):\n");
+            config_print_keys(stdout);
+            return CLI_EXIT_OK;
+        }
+        if (c == 'c') {
+            config_path = optarg;
+            continue;
+        }
+        if (c == ':')
+            return cli_usage_error("serve", "%s needs a value", argv[optind - 1]);
+        const char *key = NULL;
+        for (size_t i = 0; i < sizeof flag_keys / sizeof flag_keys[0]; i++)
+            if (flag_keys[i].flag == c)
+                key = flag_keys[i].key;
+        if (key == NULL)
+            return cli_usage_error("serve", "unknown option '%s'", argv[optind - 1]);
+        if (override_count < 16) {
+            overrides[override_count].key = key;
+            overrides[override_count].value = optarg;
+            override_count++;
+        }
+    }
+    if (optind != argc)
+        return cli_usage_error("serve", "unexpected argument '%s'", argv[optind]);
+
+    config cfg;
+    config_defaults(&cfg);
+    bvhd_error err = {0};
+    if (config_path == NULL && access(default_config_path, R_OK) == 0)
+        config_path = default_config_path;
+    if (config_path && config_load_file(&cfg, config_path, &err)) {
+        fprintf(stderr, "%s:%d: %s\n", config_path, err.line, err.message);
+        return CLI_EXIT_USAGE;
+    }
+    for (int i = 0; i < override_count; i++)
+        if (config_set(&cfg, overrides[i].key, overrides[i].value, &err)) {
+            fprintf(stderr, "bvhd serve: %s\n", err.message);
+            return CLI_EXIT_USAGE;
+        }
+    const char *env_token = getenv("BVHD_ADMIN_TOKEN");
+    if (env_token && env_token[0]) {
+        if (strlen(env_token) >= sizeof cfg.admin_token) {
+            fprintf(stderr, "bvhd serve: BVHD_ADMIN_TOKEN is longer than %zu bytes\n",
+                    sizeof cfg.admin_token - 1);
+            return CLI_EXIT_USAGE;
+        }
+        strcpy(cfg.admin_token, env_token);
+    }
+
+    /* signals: handled by sigwait in this thread only */
+    sigset_t stop_signals;
+    sigemptyset(&stop_signals);
+    sigaddset(&stop_signals, SIGINT);
+    sigaddset(&stop_signals, SIGTERM);
+    pthread_sigmask(SIG_BLOCK, &stop_signals, NULL);
+    signal(SIGPIPE, SIG_IGN);
+
+    metrics stats;
+    metrics_init(&stats);
+    store *clips = store_new(cfg.json_precision);
+    if (clips == NULL) {
+        fprintf(stderr, "bvhd: out of memory\n");
+        return CLI_EXIT_FAILURE;
+    }
+    if (library_load(clips, &cfg) < 0) {
+        store_free(clips);
+        return CLI_EXIT_USAGE;
+    }
+    atomic_store(&stats.clips_loaded, (long)store_count(clips));
+    char web_real[PATH_MAX];
+    const char *web_root = realpath(cfg.web_dir, web_real);
+    if (web_root == NULL)
+        fprintf(stderr, "bvhd: no web directory at %s: the viewer is not served\n", cfg.web_dir);
+
+    http_context context = {
+        .cfg = &cfg, .clips = clips, .stats = &stats, .web_root_real = web_root, .ws_port = 0,
+    };
+    http_server *server;
+    if (http_start(&context, &server, &err)) {
+        fprintf(stderr, "bvhd: %s\n", err.message);
+        store_free(clips);
+        return CLI_EXIT_FAILURE;
+    }
+    fprintf(stderr, "bvhd: listening on http://%s:%d/ (%s%s)\n", cfg.bind, http_port(server),
+            cfg.admin_token[0] ? "uploads enabled" : "uploads disabled: no admin token",
+            config_path ? "" : ", built-in defaults");
+
+    int signal_number = 0;
+    sigwait(&stop_signals, &signal_number);
+    fprintf(stderr, "bvhd: %s received, finishing in-flight requests\n",
+            signal_number == SIGINT ? "SIGINT" : "SIGTERM");
+    http_stop(server);
+    store_free(clips);
+    fprintf(stderr, "bvhd: stopped\n");
+    return CLI_EXIT_OK;
+}

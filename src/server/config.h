@@ -1,0 +1,58 @@
+/* config.h - the daemon's settings: one table of keys, read from a JSON
+ * file (jansson), overridden by command-line flags.
+ *
+ * Every key, its type, default, range and meaning live in config.c's
+ * table; `bvhd serve --help-config` prints it and docs/CONFIG.md mirrors
+ * it. An unknown key or a value of the wrong type or out of range is a
+ * startup error that names the key. Relative paths are taken relative to
+ * the current working directory.
+ */
+#ifndef BVHD_SERVER_CONFIG_H
+#define BVHD_SERVER_CONFIG_H
+
+#include <stdbool.h>
+#include <stddef.h>
+
+#include "core/error.h"
+
+enum { CONFIG_MAX_ORIGINS = 16 };
+
+typedef struct {
+    char bind[64];                 /* listen address for HTTP and WebSocket */
+    int port;                      /* HTTP port; 0 picks a free one */
+    int ws_port;                   /* WebSocket port; 0 picks a free one */
+    char clips_dir[1024];          /* *.bvh loaded at start, uploads written here */
+    char web_dir[1024];            /* static viewer files */
+    int threads;                   /* HTTP worker threads; 0 = number of cores */
+    char admin_token[256];         /* bearer token for PUT/DELETE; "" disables them */
+    long max_ik_body_bytes;        /* POST /ik body limit */
+    long max_upload_bytes;         /* PUT /clips/{id} body limit */
+    int max_frames_per_request;    /* GET /clips/{id}/frames range limit */
+    int max_joints;                /* parser limit */
+    int max_depth;                 /* parser limit */
+    int json_precision;            /* significant digits of served floats */
+    int connection_timeout_s;      /* idle HTTP connections are closed after this */
+    bool access_log;               /* one line per request on stderr */
+    int cors_origin_count;
+    char cors_origins[CONFIG_MAX_ORIGINS][256]; /* allowed Origin values; none = CORS off */
+    int ws_max_clients;            /* WebSocket: simultaneous clients */
+    long ws_max_message_bytes;     /* WebSocket: largest client message */
+    int ws_idle_timeout_s;         /* WebSocket: close after this long without traffic */
+    int ws_max_messages_per_s;     /* WebSocket: client message rate limit */
+} config;
+
+/* Fill every field with its default. */
+void config_defaults(config *cfg);
+
+/* Read a JSON config file over the current values. Returns 0 or a negative
+ * bvhd_code; err names the file, the line (for JSON syntax) or the key. */
+int config_load_file(config *cfg, const char *path, bvhd_error *err);
+
+/* Set one key from text (a flag's value), with the same checks as the
+ * file. Returns 0 or BVHD_E_ARGUMENT naming the key. */
+int config_set(config *cfg, const char *key, const char *value, bvhd_error *err);
+
+/* Print the key table (name, type, default, meaning) to a stream. */
+void config_print_keys(void *file);
+
+#endif

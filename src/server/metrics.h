@@ -1,0 +1,43 @@
+/* metrics.h - request counters, a latency histogram and gauges, rendered
+ * in the Prometheus text exposition format. Lock-free (atomics): updated
+ * from every HTTP worker and the stream thread. */
+#ifndef BVHD_SERVER_METRICS_H
+#define BVHD_SERVER_METRICS_H
+
+#include <stdatomic.h>
+#include <stddef.h>
+
+/* Route labels, in the order of the `route` argument below. */
+typedef enum {
+    ROUTE_CLIPS = 0, ROUTE_CLIP, ROUTE_FRAMES, ROUTE_FRAME, ROUTE_POSE, ROUTE_REST, ROUTE_BVH,
+    ROUTE_IK, ROUTE_HEALTHZ, ROUTE_METRICS, ROUTE_STREAM_INFO, ROUTE_STATIC, ROUTE_OTHER,
+    ROUTE_COUNT
+} metrics_route;
+
+enum { METRICS_STATUS_SLOTS = 16, METRICS_BUCKETS = 14 };
+
+typedef struct {
+    atomic_ulong requests[ROUTE_COUNT][METRICS_STATUS_SLOTS];
+    atomic_ulong latency_buckets[METRICS_BUCKETS]; /* cumulative when rendered */
+    atomic_ulong latency_count;
+    atomic_ulong latency_sum_us;
+    atomic_ulong bytes_served;
+    atomic_long clips_loaded;
+    atomic_long ws_clients;
+    atomic_ulong ws_frames_sent;
+    atomic_ulong ws_frames_dropped;
+} metrics;
+
+void metrics_init(metrics *m);
+
+/* Count one finished request. */
+void metrics_request(metrics *m, metrics_route route, unsigned status, double elapsed_us,
+                     size_t bytes);
+
+/* The text exposition, a new malloc'd string (caller frees), or NULL. */
+char *metrics_render(metrics *m);
+
+/* Label value of a route ("clips", "frame", ...). */
+const char *metrics_route_name(metrics_route route);
+
+#endif
