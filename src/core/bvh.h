@@ -112,7 +112,9 @@ int bvh_write(const bvh_clip *clip, char **text_out, size_t *length_out, bvhd_er
  * given local pose: rotations become Euler angles in each joint's channel
  * order, translations fill position channels. Joints without position
  * channels keep their OFFSET, so their translation is not representable and
- * is ignored. */
+ * is ignored. A joint with one or two rotation channels can only hold the
+ * rotations those axes make; of the decompositions of its rotation, the one
+ * that puts the least angle on the unlisted axes is written. */
 void bvh_pose_to_channels(const bvh_clip *clip, const double *local_rotations,
                           const double *local_translations, double *row);
 

@@ -1,6 +1,7 @@
 /* bvh_clip.c - clip lifetime, derived per-frame data, channel <-> pose. */
 #include "bvh.h"
 
+#include <math.h>
 #include <stdarg.h>
 #include <stdint.h>
 #include <stdio.h>
@@ -205,11 +206,28 @@ void bvh_pose_to_channels(const bvh_clip *clip, const double *local_rotations,
         }
         if (axes == 0)
             continue;
+        int listed = axes;
         for (int a = 0; a < 3 && axes < 3; a++)
             if (!(used & (1 << a)))
                 order.axis[axes++] = (unsigned char)a;
         double angles[3];
         quat_to_euler_deg(angles, local_rotations + 4 * j, &order);
+        if (listed < 3) {
+            /* the same rotation is also (a + 180, 180 - b, c + 180): keep
+             * the decomposition whose unlisted angles are nearest zero */
+            double other[3] = {angles[0] + 180.0, 180.0 - angles[1], angles[2] + 180.0};
+            double cost = 0.0, other_cost = 0.0;
+            for (int k = 0; k < 3; k++) {
+                if (other[k] > 180.0)
+                    other[k] -= 360.0;
+                if (k >= listed) {
+                    cost += fabs(angles[k]);
+                    other_cost += fabs(other[k]);
+                }
+            }
+            if (other_cost < cost)
+                memcpy(angles, other, sizeof angles);
+        }
         for (int k = 0; k < 3; k++)
             if (rotation_slot[k] >= 0)
                 values[rotation_slot[k]] = angles[k];

@@ -312,9 +312,14 @@ static int parse_hierarchy(parser *ps)
     for (;;) {
         token t = next_token(&ps->cur);
         if (t.length == 0) {
-            if (depth > 0)
-                rc = fail(ps, BVHD_E_SYNTAX, t.line, "%s",
-                          "end of file inside a joint: missing '}'");
+            if (depth > 0) {
+                char text[160];
+                const bvh_joint *open_joint = &ps->clip->joints[stack[depth - 1].joint];
+                snprintf(text, sizeof text, "end of file inside a joint: missing '}' for %.64s opened "
+                         "at line %d", open_joint->end_site ? "an End Site" : open_joint->name,
+                         stack[depth - 1].open_line);
+                rc = fail(ps, BVHD_E_SYNTAX, t.line, "%s", text);
+            }
             else
                 rc = fail(ps, BVHD_E_SYNTAX, t.line, "%s", "expected MOTION, found end of file");
             break;
@@ -357,11 +362,21 @@ static int parse_hierarchy(parser *ps)
                     break;
                 }
             }
+            /* "JOINT name {" on one line: the brace is not part of the name */
+            bool brace_on_name_line = false;
+            if (!is_end && name.length >= 2 && name.text[name.length - 1] == '{' &&
+                (name.text[name.length - 2] == ' ' || name.text[name.length - 2] == '\t')) {
+                brace_on_name_line = true;
+                name.length -= 1;
+                while (name.length && (name.text[name.length - 1] == ' ' ||
+                                       name.text[name.length - 1] == '\t'))
+                    name.length--;
+            }
             int parent = depth > 0 ? stack[depth - 1].joint : -1;
             rc = add_joint(ps, &name, parent, is_end, t.line);
             if (rc)
                 break;
-            token brace = next_token(&ps->cur);
+            token brace = brace_on_name_line ? (token){"{", 1, t.line} : next_token(&ps->cur);
             if (!token_is(&brace, "{")) {
                 rc = fail_token(ps, &brace, "expected '{', found %s");
                 break;
@@ -533,9 +548,12 @@ static int parse_motion(parser *ps)
             token t = next_token(&ps->cur);
             return fail_token(ps, &t, "value %s but the skeleton has no channels");
         }
-        if (declared > INT_MAX)
-            return fail(ps, BVHD_E_LIMIT, frames_line, "%s", "too many frames");
-        clip->frame_count = (int)declared;
+        /* rows without values cannot be counted: a skeleton without
+         * channels has one pose, whatever Frames: says */
+        clip->frame_count = declared > 0 ? 1 : 0;
+        if (declared > 1)
+            bvh_clip_add_warning(clip, "line %d: the skeleton has no channels; Frames: %lld read as "
+                                       "one pose", frames_line, declared);
         return 0;
     }
     /* Never trust the declared count for allocation: each value needs at

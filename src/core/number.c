@@ -1,9 +1,11 @@
 /* number.c - locale-independent decimal reading and writing. */
 #include "number.h"
 
+#include <locale.h>
 #include <math.h>
 #include <stdint.h>
 #include <stdio.h>
+#include <stdlib.h>
 #include <string.h>
 
 static const double exact_powers_of_ten[23] = {
@@ -12,6 +14,58 @@ static const double exact_powers_of_ten[23] = {
 };
 
 static inline int is_digit(char c) { return c >= '0' && c <= '9'; }
+
+/* Correctly rounded conversion for what the fast path cannot do exactly
+ * (more than 2^53 in the significand or a large exponent): the C library's
+ * strtod, which rounds correctly, fed a copy whose decimal point is the one
+ * of the current locale, so the result does not depend on the locale.
+ * Tokens longer than the buffer (over 120 bytes) are computed in long
+ * double instead, within one unit in the last place. */
+static double slow_path(const char *start, const char *end, int negative)
+{
+    char buffer[128];
+    size_t length = (size_t)(end - start);
+    const char *point = localeconv()->decimal_point;
+    size_t point_length = strlen(point);
+    if (length + point_length < sizeof buffer) {
+        size_t n = 0;
+        for (const char *c = start; c < end; c++) {
+            if (*c == '.') {
+                memcpy(buffer + n, point, point_length);
+                n += point_length;
+            } else {
+                buffer[n++] = *c;
+            }
+        }
+        buffer[n] = '\0';
+        double v = strtod(buffer, NULL);
+        return v; /* sign included in the copy */
+    }
+    /* very long token: digits into a long double, scaled by exact powers */
+    long double m = 0.0L;
+    int exponent = 0, seen_point = 0;
+    const char *c = start;
+    if (*c == '+' || *c == '-')
+        c++;
+    for (; c < end && ((*c >= '0' && *c <= '9') || *c == '.'); c++) {
+        if (*c == '.') {
+            seen_point = 1;
+            continue;
+        }
+        if (m < 1e19L) {
+            m = m * 10.0L + (*c - '0');
+            if (seen_point)
+                exponent--;
+        } else if (!seen_point) {
+            exponent++;
+        }
+    }
+    if (c < end && (*c == 'e' || *c == 'E'))
+        exponent += atoi(c + 1);
+    long double scale = powl(10.0L, (long double)(exponent < 0 ? -exponent : exponent));
+    double v = (double)(exponent < 0 ? m / scale : m * scale);
+    return negative ? -v : v;
+}
 
 const char *number_parse(const char *text, const char *end, double *value)
 {
@@ -85,21 +139,9 @@ const char *number_parse(const char *text, const char *end, double *value)
     } else if (exponent < -360) {
         result = 0.0;
     } else {
-        /* exact long double powers of ten (10^27 still fits the 64-bit
-         * significand), applied in steps of at most 27 */
-        static const long double long_powers[28] = {
-            1e0L,  1e1L,  1e2L,  1e3L,  1e4L,  1e5L,  1e6L,  1e7L,  1e8L,  1e9L,
-            1e10L, 1e11L, 1e12L, 1e13L, 1e14L, 1e15L, 1e16L, 1e17L, 1e18L, 1e19L,
-            1e20L, 1e21L, 1e22L, 1e23L, 1e24L, 1e25L, 1e26L, 1e27L,
-        };
-        long double m = (long double)mantissa;
-        int remaining = exponent < 0 ? -exponent : exponent;
-        while (remaining > 0) {
-            int step = remaining > 27 ? 27 : remaining;
-            m = exponent < 0 ? m / long_powers[step] : m * long_powers[step];
-            remaining -= step;
-        }
-        result = (double)m;
+        result = slow_path(text, p, negative);
+        *value = result;
+        return p;
     }
     *value = negative ? -result : result;
     return p;

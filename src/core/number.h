@@ -11,10 +11,12 @@
 
 /* Read a decimal number [+-]? (D+ [. D*] | . D+) ([eE] [+-]? D+)? starting
  * at `text` and ending no later than `end`. Returns a pointer just past it,
- * or NULL when no number starts there. The result is exact (correctly
- * rounded) for up to 19 significant digits and a decimal exponent within
- * ±22 of them, which covers every value mocap exporters print; longer
- * inputs are computed in long double, within one unit in the last place.
+ * or NULL when no number starts there. The result is correctly rounded:
+ * up to 2^53 in the significand with a decimal exponent within ±22 (every
+ * value mocap exporters print with 6-15 digits) is computed directly; the
+ * rest goes through the C library's strtod with the locale's decimal point
+ * swapped in, so the result never depends on the locale. Tokens of over
+ * 120 bytes are computed in long double, within one unit in the last place.
  * Overflow yields ±inf (callers refuse non-finite values). */
 const char *number_parse(const char *text, const char *end, double *value);
 

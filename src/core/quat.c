@@ -27,6 +27,18 @@ void quat_slerp(double dst[4], const double a[4], const double b[4], double t)
     quat_normalize(dst, q);
 }
 
+/* Minimal rotation between unit vectors that are not nearly opposite:
+ * q = (f × u, 1 + f·u) normalised, with 1 + f·u taken as |f + u|² / 2,
+ * which stays accurate as the angle grows toward a half turn. */
+static void from_to_unit(double dst[4], const double f[3], const double u[3])
+{
+    double c[3], h[3];
+    vec3_cross(c, f, u);
+    vec3_add(h, f, u);
+    double q[4] = {c[0], c[1], c[2], 0.5 * vec3_dot(h, h)};
+    quat_normalize(dst, q);
+}
+
 void quat_from_to(double dst[4], const double from[3], const double to[3])
 {
     double lf = vec3_length(from), lt = vec3_length(to);
@@ -38,23 +50,27 @@ void quat_from_to(double dst[4], const double from[3], const double to[3])
     vec3_scale(f, from, 1.0 / lf);
     vec3_scale(u, to, 1.0 / lt);
     double d = vec3_dot(f, u);
-    if (d < -0.999999) {
-        /* anti-parallel: half turn about any axis perpendicular to f */
-        double axis[3];
-        double ref[3] = {1.0, 0.0, 0.0};
-        if (fabs(f[0]) > 0.9)
-            vec3_set(ref, 0.0, 1.0, 0.0);
-        vec3_cross(axis, f, ref);
-        vec3_scale(axis, axis, 1.0 / vec3_length(axis));
-        quat_from_axis_angle(dst, axis, BVHD_PI);
+    if (d >= 0.0) {
+        from_to_unit(dst, f, u);
         return;
     }
-    /* q = (f × u, 1 + f·u) normalised: the half-angle form, exact and
-     * stable for every angle short of a half turn */
-    double c[3];
-    vec3_cross(c, f, u);
-    double q[4] = {c[0], c[1], c[2], 1.0 + d};
-    quat_normalize(dst, q);
+    /* wider than a right angle: axis f × u and angle atan2(|f × u|, f·u),
+     * both accurate up to a half turn; exactly opposite vectors (no axis)
+     * take a half turn about any axis perpendicular to f */
+    double axis[3];
+    vec3_cross(axis, f, u);
+    double la = vec3_length(axis);
+    if (la > 1e-12) {
+        vec3_scale(axis, axis, 1.0 / la);
+        quat_from_axis_angle(dst, axis, atan2(la, d));
+        return;
+    }
+    double ref[3] = {1.0, 0.0, 0.0};
+    if (fabs(f[0]) > 0.9)
+        vec3_set(ref, 0.0, 1.0, 0.0);
+    vec3_cross(axis, f, ref);
+    vec3_scale(axis, axis, 1.0 / vec3_length(axis));
+    quat_from_axis_angle(dst, axis, BVHD_PI);
 }
 
 int euler_order_parse(euler_order *dst, const char *text)
@@ -106,8 +122,11 @@ void quat_to_euler_deg(double angles_deg[3], const double q[4], const euler_orde
 {
     /* For R = Ri(a)·Rj(b)·Rk(c) with i, j, k distinct and s = +1 for an
      * even permutation of (x, y, z), -1 for an odd one:
-     *   M[i][k] = s·sin b,
-     *   a = atan2(-s·M[j][k], M[k][k]),  c = atan2(-s·M[i][j], M[i][i]). */
+     *   M[i][k] = s·sin b,   a = atan2(-s·M[j][k], M[k][k]).
+     * c is then read from the residual rotation (Ri(a)·Rj(b))⁻¹·q, a pure
+     * turn about axis k: unlike the matrix entries for c, which shrink with
+     * cos b, the residual stays well conditioned near gimbal lock, and it
+     * absorbs any rounding in a. At lock (cos b = 0) a takes all of a ± c. */
     double m[9];
     double n[4];
     quat_normalize(n, q);
@@ -117,17 +136,25 @@ void quat_to_euler_deg(double angles_deg[3], const double q[4], const euler_orde
 #define M(r, c) m[(r) * 3 + (c)]
     double sin_b = s * M(i, k);
     double cos_b = sqrt(M(i, i) * M(i, i) + M(i, j) * M(i, j));
-    double a, b, c;
-    b = atan2(sin_b, cos_b);
-    if (cos_b > 1e-9) {
+    double b = atan2(sin_b, cos_b);
+    double a;
+    if (cos_b > 1e-12)
         a = atan2(-s * M(j, k), M(k, k));
-        c = atan2(-s * M(i, j), M(i, i));
-    } else {
-        /* gimbal lock: only a ± c is defined; put it all in a */
+    else
         a = atan2(s * M(k, j), M(j, j));
-        c = 0.0;
-    }
 #undef M
+    double qa[4] = {0.0, 0.0, 0.0, cos(0.5 * a)}, qb[4] = {0.0, 0.0, 0.0, cos(0.5 * b)};
+    qa[i] = sin(0.5 * a);
+    qb[j] = sin(0.5 * b);
+    double ab[4], inv[4], residual[4];
+    quat_mul(ab, qa, qb);
+    quat_conjugate(inv, ab);
+    quat_mul(residual, inv, n);
+    double c = 2.0 * atan2(residual[k], residual[3]);
+    if (c > BVHD_PI)
+        c -= 2.0 * BVHD_PI;
+    if (c <= -BVHD_PI)
+        c += 2.0 * BVHD_PI;
     angles_deg[0] = a * BVHD_RAD_TO_DEG;
     angles_deg[1] = b * BVHD_RAD_TO_DEG;
     angles_deg[2] = c * BVHD_RAD_TO_DEG;

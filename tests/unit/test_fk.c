@@ -1,0 +1,481 @@
+/* test_fk.c - forward kinematics (src/core/fk.{h,c}).
+ *
+ * Small skeletons with positions worked out by hand, then every frame of
+ * every shared clip against an independent implementation written here:
+ * 3×3 rotation matrices built from each channel's angle in listed order,
+ * composed as matrices (no quaternions), local translation = position
+ * channels where present else OFFSET, global = parent_R · local.
+ */
+#include "support.h"
+
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "core/bvh.h"
+#include "core/fk.h"
+
+static const double TIGHT = 1e-12;
+
+/* ---- helpers ------------------------------------------------------------------ */
+
+typedef struct {
+    bvh_clip *clip;
+    double *positions;
+    double *orientations;
+} posed;
+
+static posed pose_frame(const char *text, int frame)
+{
+    posed p;
+    p.clip = support_parse_text(text);
+    p.positions = calloc((size_t)p.clip->joint_count * 3, sizeof(double));
+    p.orientations = calloc((size_t)p.clip->joint_count * 4, sizeof(double));
+    assert_non_null(p.positions);
+    assert_non_null(p.orientations);
+    assert_int_equal(fk_frame(p.clip, frame, p.positions, p.orientations), 0);
+    return p;
+}
+
+static void posed_free(posed *p)
+{
+    bvh_clip_free(p->clip);
+    free(p->positions);
+    free(p->orientations);
+}
+
+static const double *joint_position(const posed *p, const char *name)
+{
+    int j = bvh_find_joint(p->clip, name);
+    if (j < 0)
+        fail_msg("no joint named %s", name);
+    return p->positions + 3 * j;
+}
+
+/* ---- the course chain ----------------------------------------------------------- */
+
+/* Joints J1 (0,0), J2 (1,0) and J3 (2,0) in the XY plane; each of J1 and
+ * J2 turns about Z. Frame 0: rest. Frame 1: J1 45, J2 45. Frame 2: J1 45
+ * only. Frame 3: J2 90 only. */
+static const char *const CHAIN =
+    "HIERARCHY\n"
+    "ROOT J1\n"
+    "{\n"
+    "  OFFSET 0 0 0\n"
+    "  CHANNELS 1 Zrotation\n"
+    "  JOINT J2\n"
+    "  {\n"
+    "    OFFSET 1 0 0\n"
+    "    CHANNELS 1 Zrotation\n"
+    "    JOINT J3\n"
+    "    {\n"
+    "      OFFSET 1 0 0\n"
+    "      CHANNELS 1 Zrotation\n"
+    "      End Site\n"
+    "      {\n"
+    "        OFFSET 0.5 0 0\n"
+    "      }\n"
+    "    }\n"
+    "  }\n"
+    "}\n"
+    "MOTION\n"
+    "Frames: 4\n"
+    "Frame Time: 0.1\n"
+    "0 0 0\n"
+    "45 45 30\n"
+    "45 0 0\n"
+    "0 90 0\n";
+
+static void test_course_chain(void **state)
+{
+    (void)state;
+    double s45 = sin(45.0 * 3.14159265358979323846 / 180.0);
+
+    posed rest = pose_frame(CHAIN, 0);
+    assert_vec3_near(joint_position(&rest, "J1"), 0, 0, 0, TIGHT);
+    assert_vec3_near(joint_position(&rest, "J2"), 1, 0, 0, TIGHT);
+    assert_vec3_near(joint_position(&rest, "J3"), 2, 0, 0, TIGHT);
+    assert_vec3_near(joint_position(&rest, "J3_end"), 2.5, 0, 0, TIGHT);
+    /* the chain is flat in Y: its height is its largest extent, 2.5 along X */
+    assert_near(bvh_clip_height(rest.clip), 2.5, TIGHT);
+    posed_free(&rest);
+
+    /* J1 turns by 45: J2 swings to (cos 45, sin 45). J2 adds 45: the J2->J3
+     * bone points along 90 degrees, so J3 = J2 + (0, 1) = (sin 45, 1 + sin 45).
+     * J3's own 30 turns only what hangs below it: the end site points along
+     * 120 degrees, J3 + 0.5 (cos 120, sin 120). */
+    posed both = pose_frame(CHAIN, 1);
+    assert_vec3_near(joint_position(&both, "J1"), 0, 0, 0, TIGHT);
+    assert_vec3_near(joint_position(&both, "J2"), s45, s45, 0, TIGHT);
+    assert_vec3_near(joint_position(&both, "J3"), s45, 1 + s45, 0, TIGHT);
+    assert_vec3_near(joint_position(&both, "J3_end"), s45 - 0.25, 1 + s45 + 0.5 * sqrt(0.75), 0,
+                     TIGHT);
+    /* J2's global orientation is 45 + 45 about Z: (0, 0, sin 45, cos 45) */
+    const double *q = both.orientations + 4 * bvh_find_joint(both.clip, "J2");
+    assert_near(q[0], 0.0, TIGHT);
+    assert_near(q[1], 0.0, TIGHT);
+    assert_near(fabs(q[2]), s45, TIGHT);
+    assert_near(fabs(q[3]), s45, TIGHT);
+    posed_free(&both);
+
+    /* J1 alone: the straight chain turns as one, J3 at 2 (cos 45, sin 45) */
+    posed first = pose_frame(CHAIN, 2);
+    assert_vec3_near(joint_position(&first, "J2"), s45, s45, 0, TIGHT);
+    assert_vec3_near(joint_position(&first, "J3"), 2 * s45, 2 * s45, 0, TIGHT);
+    posed_free(&first);
+
+    /* J2 alone by 90: J2 stays, J3 goes to (1, 1) */
+    posed second = pose_frame(CHAIN, 3);
+    assert_vec3_near(joint_position(&second, "J2"), 1, 0, 0, TIGHT);
+    assert_vec3_near(joint_position(&second, "J3"), 1, 1, 0, TIGHT);
+    assert_vec3_near(joint_position(&second, "J3_end"), 1, 1.5, 0, TIGHT);
+    posed_free(&second);
+}
+
+/* ---- rest pose and translations ------------------------------------------------- */
+
+static void test_rest_pose_from_offsets(void **state)
+{
+    (void)state;
+    const char *text =
+        "HIERARCHY\n"
+        "ROOT Hips\n{\n OFFSET 1 2 3\n CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation\n"
+        " JOINT Spine\n {\n  OFFSET 0 10 0\n  CHANNELS 3 Zrotation Xrotation Yrotation\n"
+        "  JOINT Arm\n  {\n   OFFSET 5 0 -1\n   CHANNELS 3 Zrotation Xrotation Yrotation\n"
+        "   End Site\n   {\n    OFFSET 0 0 2\n   }\n  }\n }\n"
+        " JOINT Leg\n {\n  OFFSET 0 -8 0\n  CHANNELS 0\n }\n}\n"
+        "MOTION\nFrames: 1\nFrame Time: 0.04\n"
+        "7 7 7 30 40 50 10 20 30 40 50 60\n";
+    bvh_clip *clip = support_parse_text(text);
+    double positions[5 * 3], orientations[5 * 4];
+    fk_rest(clip, positions, orientations);
+    assert_vec3_near(positions + 0, 1, 2, 3, TIGHT);
+    assert_vec3_near(positions + 3, 1, 12, 3, TIGHT);
+    assert_vec3_near(positions + 6, 6, 12, 2, TIGHT);
+    assert_vec3_near(positions + 9, 6, 12, 4, TIGHT);
+    assert_vec3_near(positions + 12, 1, -6, 3, TIGHT);
+    for (int j = 0; j < 5; j++) {
+        assert_near(orientations[4 * j + 3], 1.0, 0.0);
+        assert_near(fabs(orientations[4 * j]) + fabs(orientations[4 * j + 1]) +
+                        fabs(orientations[4 * j + 2]), 0.0, 0.0);
+    }
+    /* the rest pose spans Y from -6 to 12 */
+    assert_near(bvh_clip_height(clip), 18.0, TIGHT);
+    bvh_clip_free(clip);
+}
+
+static void test_position_channels_replace_offset(void **state)
+{
+    (void)state;
+    /* Root OFFSET (10, 20, 30) with position channels (1, 2, 3): the root is
+     * at (1, 2, 3), not (11, 22, 33). Child A has OFFSET (5, 0, 0) and
+     * position channels (0, 7, 0): it sits at root + (0, 7, 0). Child B has
+     * only Yposition 4 and OFFSET (5, 0, 9): the channel replaces Y alone,
+     * B at root + (5, 4, 9). */
+    const char *text =
+        "HIERARCHY\n"
+        "ROOT R\n{\n OFFSET 10 20 30\n CHANNELS 3 Xposition Yposition Zposition\n"
+        " JOINT A\n {\n  OFFSET 5 0 0\n  CHANNELS 3 Xposition Yposition Zposition\n"
+        "  End Site\n  {\n   OFFSET 0 1 0\n  }\n }\n"
+        " JOINT B\n {\n  OFFSET 5 0 9\n  CHANNELS 1 Yposition\n"
+        "  End Site\n  {\n   OFFSET 0 1 0\n  }\n }\n}\n"
+        "MOTION\nFrames: 1\nFrame Time: 0.04\n"
+        "1 2 3 0 7 0 4\n";
+    posed p = pose_frame(text, 0);
+    assert_vec3_near(joint_position(&p, "R"), 1, 2, 3, TIGHT);
+    assert_vec3_near(joint_position(&p, "A"), 1, 9, 3, TIGHT);
+    assert_vec3_near(joint_position(&p, "A_end"), 1, 10, 3, TIGHT);
+    assert_vec3_near(joint_position(&p, "B"), 6, 6, 12, TIGHT);
+    posed_free(&p);
+}
+
+static void test_translation_in_parent_frame_and_rotation_first(void **state)
+{
+    (void)state;
+    /* Root lists rotations before positions: Zrotation 90, then position
+     * (1, 2, 3). The child's position channels (1, 0, 0) are in the
+     * parent's frame, turned by Rz(90) to (0, 1, 0); the child's own
+     * Xrotation 90 turns its End Site offset (0, 1, 0): Rx(90) gives
+     * (0, 0, 1), then Rz(90) leaves it (0, 0, 1). */
+    const char *text =
+        "HIERARCHY\n"
+        "ROOT R\n{\n OFFSET 0 0 0\n CHANNELS 6 Zrotation Xrotation Yrotation Xposition Yposition Zposition\n"
+        " JOINT C\n {\n  OFFSET 9 9 9\n  CHANNELS 6 Xposition Yposition Zposition Xrotation Yrotation Zrotation\n"
+        "  End Site\n  {\n   OFFSET 0 1 0\n  }\n }\n}\n"
+        "MOTION\nFrames: 1\nFrame Time: 0.04\n"
+        "90 0 0 1 2 3   1 0 0 90 0 0\n";
+    posed p = pose_frame(text, 0);
+    assert_vec3_near(joint_position(&p, "R"), 1, 2, 3, TIGHT);
+    assert_vec3_near(joint_position(&p, "C"), 1, 3, 3, TIGHT);
+    assert_vec3_near(joint_position(&p, "C_end"), 1, 3, 4, TIGHT);
+    posed_free(&p);
+}
+
+static void test_multiple_roots(void **state)
+{
+    (void)state;
+    /* Two independent skeletons: the first root's rotation must not touch
+     * the second. A: root at (0,0,0) turned 90 about Y, child offset (1,0,0)
+     * -> (0,0,-1). B: root OFFSET (10,0,0) (no position channels), turned
+     * 90 about Z, child (1,0,0) -> (10,1,0). */
+    const char *text =
+        "HIERARCHY\n"
+        "ROOT A\n{\n OFFSET 0 0 0\n CHANNELS 1 Yrotation\n"
+        " End Site\n {\n  OFFSET 1 0 0\n }\n}\n"
+        "ROOT B\n{\n OFFSET 10 0 0\n CHANNELS 1 Zrotation\n"
+        " JOINT B1\n {\n  OFFSET 1 0 0\n  CHANNELS 0\n }\n}\n"
+        "MOTION\nFrames: 1\nFrame Time: 0.04\n"
+        "90 90\n";
+    posed p = pose_frame(text, 0);
+    assert_int_equal(p.clip->joint_count, 4);
+    assert_int_equal(p.clip->joints[bvh_find_joint(p.clip, "B")].parent, -1);
+    assert_int_equal(p.clip->joints[bvh_find_joint(p.clip, "B")].channel_base, 1);
+    assert_vec3_near(joint_position(&p, "A"), 0, 0, 0, TIGHT);
+    assert_vec3_near(joint_position(&p, "A_end"), 0, 0, -1, TIGHT);
+    assert_vec3_near(joint_position(&p, "B"), 10, 0, 0, TIGHT);
+    assert_vec3_near(joint_position(&p, "B1"), 10, 1, 0, TIGHT);
+    posed_free(&p);
+}
+
+static void test_frame_ranges(void **state)
+{
+    (void)state;
+    bvh_clip *clip = support_parse_text(CHAIN);
+    double positions[4 * 3 * 4], orientations[4 * 4 * 4];
+    assert_int_equal(fk_frame(clip, -1, positions, orientations), BVHD_E_RANGE);
+    assert_int_equal(fk_frame(clip, 4, positions, orientations), BVHD_E_RANGE);
+    assert_int_equal(fk_frame(clip, 3, positions, orientations), 0);
+
+    assert_int_equal(fk_range_count(clip, 0, 4, 1), 4);
+    assert_int_equal(fk_range_count(clip, 0, 4, 3), 2);  /* 0, 3 */
+    assert_int_equal(fk_range_count(clip, 1, 4, 2), 2);  /* 1, 3 */
+    assert_int_equal(fk_range_count(clip, 1, 3, 5), 1);  /* 1 */
+    assert_int_equal(fk_range_count(clip, 2, 2, 1), 0);
+    assert_int_equal(fk_range_count(clip, 4, 4, 1), 0);
+    assert_int_equal(fk_range_count(clip, 0, 4, 0), BVHD_E_RANGE);
+    assert_int_equal(fk_range_count(clip, 0, 5, 1), BVHD_E_RANGE);
+    assert_int_equal(fk_range_count(clip, -1, 2, 1), BVHD_E_RANGE);
+    assert_int_equal(fk_range_count(clip, 3, 2, 1), BVHD_E_RANGE);
+
+    /* fk_frames writes frames 1 and 3 back to back, each equal to fk_frame */
+    int joints = clip->joint_count;
+    assert_int_equal(fk_frames(clip, 1, 4, 2, positions, orientations), 2);
+    for (int k = 0; k < 2; k++) {
+        double one_p[4 * 3], one_q[4 * 4];
+        fk_frame(clip, 1 + 2 * k, one_p, one_q);
+        for (int i = 0; i < joints * 3; i++)
+            assert_near(positions[k * joints * 3 + i], one_p[i], 0.0);
+        for (int i = 0; i < joints * 4; i++)
+            assert_near(orientations[k * joints * 4 + i], one_q[i], 0.0);
+    }
+    assert_int_equal(fk_frames(clip, 0, 9, 1, positions, orientations), BVHD_E_RANGE);
+    bvh_clip_free(clip);
+}
+
+/* ---- accuracy against an independent implementation ------------------------------ */
+
+static const double PI = 3.14159265358979323846;
+
+static void matrix_multiply(double out[9], const double a[9], const double b[9])
+{
+    double r[9];
+    for (int i = 0; i < 3; i++)
+        for (int k = 0; k < 3; k++)
+            r[3 * i + k] = a[3 * i] * b[k] + a[3 * i + 1] * b[3 + k] + a[3 * i + 2] * b[6 + k];
+    memcpy(out, r, sizeof r);
+}
+
+static void matrix_apply(double out[3], const double m[9], const double v[3])
+{
+    for (int i = 0; i < 3; i++)
+        out[i] = m[3 * i] * v[0] + m[3 * i + 1] * v[1] + m[3 * i + 2] * v[2];
+}
+
+/* Rotation by `degrees` about axis 0 (X), 1 (Y) or 2 (Z), right-handed. */
+static void axis_matrix(double m[9], int axis, double degrees)
+{
+    double r = degrees * PI / 180.0, c = cos(r), s = sin(r);
+    switch (axis) {
+    case 0: {
+        const double x[9] = {1, 0, 0, 0, c, -s, 0, s, c};
+        memcpy(m, x, sizeof x);
+        break;
+    }
+    case 1: {
+        const double y[9] = {c, 0, s, 0, 1, 0, -s, 0, c};
+        memcpy(m, y, sizeof y);
+        break;
+    }
+    default: {
+        const double z[9] = {c, -s, 0, s, c, 0, 0, 0, 1};
+        memcpy(m, z, sizeof z);
+        break;
+    }
+    }
+}
+
+/* Global positions and rotation matrices of one MOTION row. */
+static void reference_fk(const bvh_clip *clip, const double *row, double *positions,
+                         double *rotations)
+{
+    for (int j = 0; j < clip->joint_count; j++) {
+        const bvh_joint *joint = &clip->joints[j];
+        double local[9] = {1, 0, 0, 0, 1, 0, 0, 0, 1};
+        double translation[3] = {joint->offset[0], joint->offset[1], joint->offset[2]};
+        for (int c = 0; c < joint->channel_count; c++) {
+            double value = row[joint->channel_base + c];
+            int channel = joint->channels[c];
+            if (channel <= BVH_ZPOSITION) {
+                translation[channel] = value;
+            } else {
+                double axis[9];
+                axis_matrix(axis, channel - BVH_XROTATION, value);
+                matrix_multiply(local, local, axis);
+            }
+        }
+        double *p = positions + 3 * j, *m = rotations + 9 * j;
+        if (joint->parent < 0) {
+            memcpy(p, translation, sizeof translation);
+            memcpy(m, local, sizeof local);
+        } else {
+            const double *parent_m = rotations + 9 * joint->parent;
+            double turned[3];
+            matrix_apply(turned, parent_m, translation);
+            for (int a = 0; a < 3; a++)
+                p[a] = positions[3 * joint->parent + a] + turned[a];
+            matrix_multiply(m, parent_m, local);
+        }
+    }
+}
+
+/* Matrix of a unit quaternion [x, y, z, w], written out here from
+ * v' = q v q*, so the test does not lean on quat_to_matrix. */
+static void quaternion_matrix(double m[9], const double q[4])
+{
+    double x = q[0], y = q[1], z = q[2], w = q[3];
+    m[0] = w * w + x * x - y * y - z * z;
+    m[1] = 2 * (x * y - w * z);
+    m[2] = 2 * (x * z + w * y);
+    m[3] = 2 * (x * y + w * z);
+    m[4] = w * w - x * x + y * y - z * z;
+    m[5] = 2 * (y * z - w * x);
+    m[6] = 2 * (x * z - w * y);
+    m[7] = 2 * (y * z + w * x);
+    m[8] = w * w - x * x - y * y + z * z;
+}
+
+typedef struct {
+    double position_error;     /* worst |P_fk - P_ref|, clip units */
+    double orientation_error;  /* worst matrix entry difference */
+    int worst_frame;
+    int worst_joint;
+} accuracy;
+
+static accuracy measure_clip(const bvh_clip *clip)
+{
+    size_t joints = (size_t)clip->joint_count;
+    double *positions = malloc(joints * 3 * sizeof(double));
+    double *orientations = malloc(joints * 4 * sizeof(double));
+    double *ref_positions = malloc(joints * 3 * sizeof(double));
+    double *ref_rotations = malloc(joints * 9 * sizeof(double));
+    assert_true(positions && orientations && ref_positions && ref_rotations);
+    accuracy acc = {0.0, 0.0, -1, -1};
+    for (int f = 0; f < clip->frame_count; f++) {
+        assert_int_equal(fk_frame(clip, f, positions, orientations), 0);
+        const double *row = clip->motion + (size_t)f * (size_t)clip->channel_count;
+        reference_fk(clip, row, ref_positions, ref_rotations);
+        for (size_t j = 0; j < joints; j++) {
+            double d = 0.0;
+            for (int a = 0; a < 3; a++) {
+                double e = positions[3 * j + a] - ref_positions[3 * j + a];
+                d += e * e;
+            }
+            d = sqrt(d);
+            if (!(d <= acc.position_error)) {
+                acc.position_error = isnan(d) ? INFINITY : d;
+                acc.worst_frame = f;
+                acc.worst_joint = (int)j;
+            }
+            double m[9];
+            quaternion_matrix(m, orientations + 4 * j);
+            for (int i = 0; i < 9; i++) {
+                double e = fabs(m[i] - ref_rotations[9 * j + i]);
+                if (!(e <= acc.orientation_error))
+                    acc.orientation_error = isnan(e) ? INFINITY : e;
+            }
+        }
+    }
+    free(positions);
+    free(orientations);
+    free(ref_positions);
+    free(ref_rotations);
+    return acc;
+}
+
+static void test_fk_matches_reference_on_chain(void **state)
+{
+    (void)state;
+    /* the independent implementation agrees with the hand values too */
+    bvh_clip *clip = support_parse_text(CHAIN);
+    double positions[4 * 3], rotations[4 * 9];
+    reference_fk(clip, clip->motion + 1 * clip->channel_count, positions, rotations);
+    double s45 = sqrt(0.5);
+    assert_vec3_near(positions + 6, s45, 1 + s45, 0, TIGHT);
+    accuracy acc = measure_clip(clip);
+    assert_true(acc.position_error < TIGHT);
+    assert_true(acc.orientation_error < TIGHT);
+    bvh_clip_free(clip);
+}
+
+static void test_fk_accuracy_on_shared_corpus(void **state)
+{
+    (void)state;
+    const char *dir = support_shared_dir();
+    if (dir == NULL)
+        skip();
+    char **names;
+    int count = support_list_bvh(dir, &names);
+    assert_true(count > 0);
+    int failures = 0;
+    double worst_relative = 0.0;
+    for (int i = 0; i < count; i++) {
+        char *path = support_path_join(dir, names[i]);
+        bvh_clip *clip = support_load_clip(path);
+        free(path);
+        double height = bvh_clip_height(clip);
+        assert_true(height > 0.0);
+        accuracy acc = measure_clip(clip);
+        double relative = acc.position_error / height;
+        if (relative > worst_relative)
+            worst_relative = relative;
+        print_message("  %-45s %5d frames %3d joints height %8.3f: worst position error %.3g "
+                      "(%.3g x height, frame %d joint %d), worst orientation entry error %.3g\n",
+                      names[i], clip->frame_count, clip->joint_count, height, acc.position_error,
+                      relative, acc.worst_frame, acc.worst_joint, acc.orientation_error);
+        if (!(acc.position_error <= 1e-5 * height) || !(acc.orientation_error <= 1e-9)) {
+            print_message("  ^ FAILS: tolerance 1e-5 x height = %.3g, orientation 1e-9\n",
+                          1e-5 * height);
+            failures++;
+        }
+        bvh_clip_free(clip);
+    }
+    print_message("  worst over the corpus: %.3g x height\n", worst_relative);
+    support_free_names(names, count);
+    assert_int_equal(failures, 0);
+}
+
+int main(void)
+{
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test(test_course_chain),
+        cmocka_unit_test(test_rest_pose_from_offsets),
+        cmocka_unit_test(test_position_channels_replace_offset),
+        cmocka_unit_test(test_translation_in_parent_frame_and_rotation_first),
+        cmocka_unit_test(test_multiple_roots),
+        cmocka_unit_test(test_frame_ranges),
+        cmocka_unit_test(test_fk_matches_reference_on_chain),
+        cmocka_unit_test(test_fk_accuracy_on_shared_corpus),
+    };
+    return cmocka_run_group_tests(tests, NULL, NULL);
+}
