@@ -10,6 +10,8 @@
 
 CC      ?= cc
 BUILD   := build
+# make V=1 shows the full compiler lines
+Q       := $(if $(V),,@)
 PKGS    := libmicrohttpd jansson libwebsockets
 
 WARN    := -std=c11 -D_POSIX_C_SOURCE=200809L -D_DEFAULT_SOURCE -Wall -Wextra -Werror
@@ -55,25 +57,30 @@ CMOCKA_LIBS   = $(shell pkg-config --libs cmocka 2>/dev/null)
 # ---- object rules: one tree per flavour (rel = optimised, san = sanitized)
 $(BUILD)/rel/%.o: %.c | $(BUILD)/.deps
 	@mkdir -p $(dir $@)
-	$(CC) $(WARN) $(OPT) $(PKG_CFLAGS) -Isrc -MMD -MP -c $< -o $@
+	@$(if $(Q),echo "  CC      $<")
+	$(Q)$(CC) $(WARN) $(OPT) $(PKG_CFLAGS) -Isrc -MMD -MP -c $< -o $@
 $(BUILD)/san/%.o: %.c | $(BUILD)/.test-deps
 	@mkdir -p $(dir $@)
-	$(CC) $(WARN) $(SAN) $(PKG_CFLAGS) $(CMOCKA_CFLAGS) -Isrc -MMD -MP -c $< -o $@
+	@$(if $(Q),echo "  CC san  $<")
+	$(Q)$(CC) $(WARN) $(SAN) $(PKG_CFLAGS) $(CMOCKA_CFLAGS) -Isrc -MMD -MP -c $< -o $@
 
 rel_objs = $(patsubst %.c,$(BUILD)/rel/%.o,$(1))
 san_objs = $(patsubst %.c,$(BUILD)/san/%.o,$(1))
 
 # ---- the program -------------------------------------------------------------
 $(BUILD)/bvhd: $(call rel_objs,$(CORE_SRC) $(API_SRC) $(SERVER_SRC) $(CLI_SRC))
-	$(CC) $(OPT) $^ $(PKG_LIBS) -lpthread -lm -o $@
+	@$(if $(Q),echo "  LD      $@")
+	$(Q)$(CC) $(OPT) $^ $(PKG_LIBS) -lpthread -lm -o $@
 
 $(BUILD)/san/bvhd: $(call san_objs,$(CORE_SRC) $(API_SRC) $(SERVER_SRC) $(CLI_SRC))
-	$(CC) $(SAN) $^ $(PKG_LIBS) -lpthread -lm -o $@
+	@$(if $(Q),echo "  LD san  $@")
+	$(Q)$(CC) $(SAN) $^ $(PKG_LIBS) -lpthread -lm -o $@
 
 # ---- unit tests of the core: cmocka, libc and libm only ------------------------
 UNIT_BINS := $(patsubst tests/unit/%.c,$(BUILD)/san/tests/unit/%,$(UNIT_SRC))
 $(BUILD)/san/tests/unit/%: $(BUILD)/san/tests/unit/%.o $(BUILD)/san/tests/unit/support.o $(call san_objs,$(CORE_SRC))
-	$(CC) $(SAN) $^ $(CMOCKA_LIBS) -lm -o $@
+	@$(if $(Q),echo "  LD san  $@")
+	$(Q)$(CC) $(SAN) $^ $(CMOCKA_LIBS) -lm -o $@
 
 API_TEST_BINS := $(patsubst tests/api/%.c,$(BUILD)/san/tests/api/%,$(API_TEST_SRC))
 $(BUILD)/san/tests/api/%: $(BUILD)/san/tests/api/%.o $(call san_objs,$(CORE_SRC) $(API_SRC))
