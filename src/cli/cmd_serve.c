@@ -14,6 +14,7 @@
 #include "server/library.h"
 #include "server/metrics.h"
 #include "server/store.h"
+#include "server/stream.h"
 
 static const char serve_help[] =
     "usage: bvhd serve [--config FILE] [--clips DIR] [--bind ADDR] [--port N]\n"
@@ -138,15 +139,26 @@ int cmd_serve(int argc, char **argv)
     if (web_root == NULL)
         fprintf(stderr, "bvhd: no web directory at %s: the viewer is not served\n", cfg.web_dir);
 
-    http_context context = {
-        .cfg = &cfg, .clips = clips, .stats = &stats, .web_root_real = web_root, .ws_port = 0,
-    };
-    http_server *server;
-    if (http_start(&context, &server, &err)) {
+    stream *live;
+    if (stream_start(&cfg, clips, &stats, &live, &err)) {
         fprintf(stderr, "bvhd: %s\n", err.message);
         store_free(clips);
         return CLI_EXIT_FAILURE;
     }
+    http_context context = {
+        .cfg = &cfg, .clips = clips, .stats = &stats, .web_root_real = web_root,
+        .ws_port = stream_port(live), .extra_metrics = stream_client_metrics,
+        .extra_metrics_cls = live,
+    };
+    http_server *server;
+    if (http_start(&context, &server, &err)) {
+        fprintf(stderr, "bvhd: %s\n", err.message);
+        stream_stop(live);
+        store_free(clips);
+        return CLI_EXIT_FAILURE;
+    }
+    fprintf(stderr, "bvhd: streaming on ws://%s:%d/stream (subprotocol bvhd.v1)\n", cfg.bind,
+            stream_port(live));
     fprintf(stderr, "bvhd: listening on http://%s:%d/ (%s%s)\n", cfg.bind, http_port(server),
             cfg.admin_token[0] ? "uploads enabled" : "uploads disabled: no admin token",
             config_path ? "" : ", built-in defaults");
@@ -156,6 +168,7 @@ int cmd_serve(int argc, char **argv)
     fprintf(stderr, "bvhd: %s received, finishing in-flight requests\n",
             signal_number == SIGINT ? "SIGINT" : "SIGTERM");
     http_stop(server);
+    stream_stop(live);
     store_free(clips);
     fprintf(stderr, "bvhd: stopped\n");
     return CLI_EXIT_OK;

@@ -955,6 +955,18 @@ static enum MHD_Result h_metrics(http_server *s, struct MHD_Connection *c, reque
     if (text == NULL)
         return queue(s, c, r, 503, NULL, 0);
     size_t length = strlen(text);
+    char *extra = s->context.extra_metrics ? s->context.extra_metrics(s->context.extra_metrics_cls)
+                                           : NULL;
+    if (extra) {
+        size_t extra_length = strlen(extra);
+        char *joined = realloc(text, length + extra_length + 1);
+        if (joined) {
+            memcpy(joined + length, extra, extra_length + 1);
+            text = joined;
+            length += extra_length;
+        }
+        free(extra);
+    }
     return queue(s, c, r, 200, text_response(text, length, "text/plain; version=0.0.4; charset=utf-8"),
                  length);
 }

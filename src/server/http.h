@@ -20,6 +20,8 @@ typedef struct {
     metrics *stats;
     const char *web_root_real; /* realpath of the web root, or NULL: no static files */
     int ws_port;               /* the stream's port, for /stream-info; 0: no stream */
+    char *(*extra_metrics)(void *cls); /* more /metrics text (new string), or NULL */
+    void *extra_metrics_cls;
 } http_context;
 
 typedef struct http_server http_server;
