@@ -456,6 +456,9 @@ int ik_solve(ik_chain *chain, const ik_options *options, const double *in_rotati
     double tolerance = options->tolerance > 0.0 ? options->tolerance : 1e-3 * chain->length;
     result->tolerance = tolerance;
     result->iterations = 0;
+    /* the input pose itself may break a limit: clamp it before judging it */
+    if (options->limit_count > 0)
+        ik_limit_all(chain);
     result->error = ik_end_error(chain, target);
     result->reached = result->error <= tolerance;
 

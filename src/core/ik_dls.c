@@ -7,12 +7,18 @@
  * i are the rows of the cross-product matrix of r_i,
  *     J Jᵀ = Σ_i (|r_i|² I − r_i r_iᵀ)   and   Δθ_i = r_i × y,
  * so a step costs O(p) with one 3×3 solve. λ = damping × chain length
- * (damping 0.05 by default). The rotations are applied from the end back
- * to the base, so each pivot turns about its current position.
+ * (damping 0.05 by default) to start with; it shrinks after each full step
+ * (down to a tenth) and grows after a halved one (up to tenfold). A step
+ * turns no pivot by more than 0.5 rad, and one that increases the error is
+ * halved (at most four times), which keeps the solver from oscillating near
+ * a stretched chain. The rotations
+ * are applied from the end back to the base, so each pivot turns about its
+ * current position.
  */
 #include "ik_internal.h"
 
 #include <math.h>
+#include <string.h>
 
 #include "quat.h"
 
@@ -35,6 +41,21 @@ static int solve3(const double a[9], const double b[3], double x[3])
     return 0;
 }
 
+/* Turn every pivot by its rotation vector scaled by `scale`, end to base. */
+static void apply_step(ik_chain *chain, const double *omega, double scale)
+{
+    for (int i = chain->pivot_count - 1; i >= 0; i--) {
+        double angle = vec3_length(omega + 3 * i) * scale;
+        if (angle < 1e-15)
+            continue;
+        double axis[3], dq[4];
+        vec3_scale(axis, omega + 3 * i, scale / angle);
+        quat_from_axis_angle(dq, axis, angle);
+        ik_rotate_bodies(chain, i, dq);
+    }
+    ik_limit_all(chain);
+}
+
 void ik_solve_dls(ik_chain *chain, const ik_options *options, const double target[3],
                   int max_iterations, double tolerance, ik_result *result)
 {
@@ -46,15 +67,23 @@ void ik_solve_dls(ik_chain *chain, const ik_options *options, const double targe
         reach += chain->link_lengths[i];
     double damping = options->damping > 0.0 ? options->damping : 0.05;
     double lambda = damping * (chain->length > 0.0 ? chain->length : 1.0);
+    const double lambda_min = 0.1 * lambda, lambda_max = 10.0 * lambda;
     double max_step = 0.25 * (reach > 0.0 ? reach : 1.0);
+    const double max_turn = 0.5; /* radians per pivot per iteration */
     const double *end = chain->points + 3 * p;
+    /* scratch: rotation vectors (3p), saved rotations (4p) and points (3p + 3) */
+    double *omega = chain->work;
+    double *saved_rotations = omega + 3 * p;
+    double *saved_points = saved_rotations + 4 * p;
     for (int iteration = 0; iteration < max_iterations; iteration++) {
+        double error_before = ik_end_error(chain, target);
         double e[3];
         vec3_sub(e, target, end);
         double le = vec3_length(e);
         if (le > max_step)
             vec3_scale(e, e, max_step / le);
-        double a[9] = {lambda * lambda, 0, 0, 0, lambda * lambda, 0, 0, 0, lambda * lambda};
+        double l2 = lambda * lambda;
+        double a[9] = {l2, 0, 0, 0, l2, 0, 0, 0, l2};
         for (int i = 0; i < p; i++) {
             double r[3];
             vec3_sub(r, end, chain->points + 3 * i);
@@ -65,19 +94,35 @@ void ik_solve_dls(ik_chain *chain, const ik_options *options, const double targe
         }
         double y[3];
         if (solve3(a, e, y) == 0) {
-            for (int i = p - 1; i >= 0; i--) {
-                double r[3], omega[3];
+            double largest = 0.0;
+            for (int i = 0; i < p; i++) {
+                double r[3];
                 vec3_sub(r, end, chain->points + 3 * i);
-                vec3_cross(omega, r, y);
-                double angle = vec3_length(omega);
-                if (angle < 1e-15)
-                    continue;
-                double axis[3], dq[4];
-                vec3_scale(axis, omega, 1.0 / angle);
-                quat_from_axis_angle(dq, axis, angle);
-                ik_rotate_bodies(chain, i, dq);
+                vec3_cross(omega + 3 * i, r, y);
+                double turn = vec3_length(omega + 3 * i);
+                if (turn > largest)
+                    largest = turn;
             }
-            ik_limit_all(chain);
+            double scale = largest > max_turn ? max_turn / largest : 1.0;
+            /* a step that makes the error worse is halved (up to 4 times):
+             * near a stretched chain the linear model overshoots */
+            memcpy(saved_rotations, chain->body_rotations, (size_t)p * 4 * sizeof(double));
+            memcpy(saved_points, chain->points, (size_t)(p + 1) * 3 * sizeof(double));
+            int attempt = 0;
+            for (; attempt < 5; attempt++) {
+                apply_step(chain, omega, scale);
+                if (ik_end_error(chain, target) <= error_before || attempt == 4)
+                    break;
+                memcpy(chain->body_rotations, saved_rotations, (size_t)p * 4 * sizeof(double));
+                memcpy(chain->points, saved_points, (size_t)(p + 1) * 3 * sizeof(double));
+                scale *= 0.5;
+            }
+            /* Levenberg-Marquardt style: trust the linear model more after a
+             * full step, less after a halved one */
+            if (attempt == 0)
+                lambda = lambda * 0.7 > lambda_min ? lambda * 0.7 : lambda_min;
+            else
+                lambda = lambda * 2.0 < lambda_max ? lambda * 2.0 : lambda_max;
         }
         if (ik_record(chain, target, iteration, tolerance, result))
             return;
