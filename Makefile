@@ -36,6 +36,8 @@ run: $(BUILD)/bvhd
 
 .PHONY: run all test unit-test api-test e2e-test bench clean deps test-deps
 .DEFAULT_GOAL := all
+# keep the objects of test binaries between runs
+.SECONDARY:
 
 all: $(BUILD)/bvhd
 
@@ -109,8 +111,14 @@ $(BUILD)/bench/bench_core: bench/bench_core.c $(call rel_objs,$(CORE_SRC))
 	@mkdir -p $(dir $@)
 	$(CC) $(WARN) $(OPT) -Isrc $^ -lm -o $@
 
-bench: $(BUILD)/bench/bench_core
+$(BUILD)/bench/bench_ik: bench/bench_ik.c $(call rel_objs,$(CORE_SRC))
+	@mkdir -p $(dir $@)
+	$(CC) $(WARN) $(OPT) -Isrc $^ -lm -o $@
+
+bench: $(BUILD)/bench/bench_core $(BUILD)/bench/bench_ik $(BUILD)/bvhd
 	$(BUILD)/bench/bench_core $(BVHD_SHARED_BVH)
+	$(BUILD)/bench/bench_ik clips/walk.bvh
+	bench/bench_http.sh $(BUILD)/bvhd
 
 clean:
 	rm -rf $(BUILD)

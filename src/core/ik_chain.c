@@ -296,12 +296,18 @@ bool ik_record(const ik_chain *chain, const double target[3], int iteration, dou
                ik_result *result)
 {
     double error = ik_end_error(chain, target);
+    double previous = result->error;
     if (result->trace)
         result->trace[iteration] = error;
     result->iterations = iteration + 1;
     result->error = error;
     result->reached = error <= tolerance;
-    return result->reached;
+    /* converged without reaching (an unreachable target, a limit): an
+     * iteration that no longer changes the error at double precision ends
+     * the solve instead of spending the rest of the budget */
+    double scale = chain->length > 0.0 ? chain->length : 1.0;
+    bool stalled = iteration > 0 && fabs(previous - error) <= 1e-14 * scale;
+    return result->reached || stalled;
 }
 
 /* World rotation of a joint's frame under the current body rotations. */

@@ -74,7 +74,8 @@ int ik_solve_two_bone(ik_chain *chain, const ik_options *options, const double t
                       double tolerance, ik_result *result);
 
 /* Record the error of iteration `iteration` (0-based) and return whether
- * it is within tolerance. */
+ * the solve should stop: within tolerance, or stalled (the error changed by
+ * no more than 1e-14 x chain length since the previous iteration). */
 bool ik_record(const ik_chain *chain, const double target[3], int iteration, double tolerance,
                ik_result *result);
 

@@ -1077,16 +1077,17 @@ typedef struct {
  * FABRIK puts the chain on the line directly (worst ~1e-13); two_bone too,
  * but through sin = sqrt(1 - cos^2) of a cosine within 1e-16 of -1, which
  * leaves a bend of ~1e-8 rad (worst 7e-7 deg);
- * CCD gets there iteratively (worst 5.1 deg after 100 iterations on the
- * 13-joint chain, 4e-4 after 300, 7e-11 after 1000). DLS, with its step
- * capped, halved when it overshoots and the damping adapted per step, is
- * within 1.6e-6 deg with the default damping and 2.1e-6 with 0.5 after 1000
- * iterations (before those changes it oscillated and never settled). */
+ * CCD and DLS get there iteratively and stop when an iteration no longer
+ * changes the error (1e-14 x chain length): measured worst 7.7e-5 deg (CCD)
+ * and 4.2e-4 deg (DLS, either damping) off the line, with the error within
+ * 2e-11 x length of the straight chain's. (Before the stall stop they ran
+ * all 1000 iterations and came within 2e-6 deg; before DLS's step control
+ * it oscillated and never settled.) */
 static const unreachable_case UNREACHABLE_CASES[] = {
-    {IK_CCD, 0.0, 1000, 1e-6},
+    {IK_CCD, 0.0, 1000, 1e-3},
     {IK_FABRIK, 0.0, 100, 1e-9},
-    {IK_DLS, 0.0, 1000, 1e-5},
-    {IK_DLS, 0.5, 1000, 1e-5},
+    {IK_DLS, 0.0, 1000, 1e-3},
+    {IK_DLS, 0.5, 1000, 1e-3},
     {IK_TWO_BONE, 0.0, 1, 1e-5},
 };
 enum { UNREACHABLE_CASE_COUNT = sizeof UNREACHABLE_CASES / sizeof UNREACHABLE_CASES[0] };
