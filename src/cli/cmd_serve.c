@@ -155,7 +155,7 @@ int cmd_serve(int argc, char **argv)
         fprintf(stderr, "bvhd: %s\n", err.message);
         stream_stop(live);
         store_free(clips);
-        return CLI_EXIT_FAILURE;
+        return err.code == BVHD_E_ARGUMENT ? CLI_EXIT_USAGE : CLI_EXIT_FAILURE;
     }
     fprintf(stderr, "bvhd: streaming on ws://%s:%d/stream (subprotocol bvhd.v1)\n", cfg.bind,
             stream_port(live));

@@ -23,6 +23,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <strings.h>
 #include <sys/socket.h>
 #include <sys/stat.h>
 #include <time.h>
@@ -66,15 +67,52 @@ static double now_us(void)
     return ts.tv_sec * 1e6 + ts.tv_nsec / 1e3;
 }
 
-/* Copy for the log: printable ASCII only, truncated. */
+/* Copy for the log, one field: printable ASCII, a space written as %20,
+ * anything else as '?', truncated to fit. */
 static void copy_printable(char *dst, size_t size, const char *src)
 {
     size_t n = 0;
-    for (; src[n] && n + 1 < size; n++) {
-        unsigned char c = (unsigned char)src[n];
-        dst[n] = (c >= 0x20 && c < 0x7f) ? (char)c : '?';
+    for (size_t i = 0; src[i] && n + 4 < size; i++) {
+        unsigned char c = (unsigned char)src[i];
+        if (c == ' ') {
+            memcpy(dst + n, "%20", 3);
+            n += 3;
+        } else {
+            dst[n++] = (c > 0x20 && c < 0x7f) ? (char)c : '?';
+        }
     }
     dst[n] = '\0';
+}
+
+static int hex_value(char c)
+{
+    if (c >= '0' && c <= '9') return c - '0';
+    if (c >= 'a' && c <= 'f') return c - 'a' + 10;
+    if (c >= 'A' && c <= 'F') return c - 'A' + 10;
+    return -1;
+}
+
+/* Percent-decode a URI or argument in place. An encoded NUL ("%00") must
+ * not cut the string short, so it becomes DEL (0x7f), which no clip id or
+ * static path accepts: the request then fails instead of meaning a shorter
+ * path. */
+static size_t unescape(void *cls, struct MHD_Connection *connection, char *text)
+{
+    (void)cls;
+    (void)connection;
+    char *out = text;
+    for (const char *in = text; *in; in++) {
+        int hi, lo;
+        if (*in == '%' && (hi = hex_value(in[1])) >= 0 && (lo = hex_value(in[2])) >= 0) {
+            int byte = hi * 16 + lo;
+            *out++ = byte == 0 ? '\x7f' : (char)byte;
+            in += 2;
+        } else {
+            *out++ = *in;
+        }
+    }
+    *out = '\0';
+    return (size_t)(out - text);
 }
 
 static void on_completed(void *cls, struct MHD_Connection *connection, void **con_cls,
@@ -131,10 +169,10 @@ static enum MHD_Result queue(http_server *s, struct MHD_Connection *c, request *
         bytes = sizeof text - 1;
     }
     const char *origin = request_origin(c);
-    if (origin_allowed(s, origin)) {
-        MHD_add_response_header(response, "Access-Control-Allow-Origin", origin);
+    if (s->context.cfg->cors_origin_count > 0) /* the answer depends on Origin */
         MHD_add_response_header(response, "Vary", "Origin");
-    }
+    if (origin_allowed(s, origin))
+        MHD_add_response_header(response, "Access-Control-Allow-Origin", origin);
     r->status = status;
     r->bytes = bytes;
     enum MHD_Result result = MHD_queue_response(c, status, response);
@@ -245,9 +283,13 @@ static int parse_bool_text(const char *text, bool *value)
 }
 
 /* "\"c<generation>\"" for everything derived from one published clip. */
+/* A number unique to this run of the server, so an ETag from an earlier
+ * run never matches a clip that changed meanwhile. */
+static unsigned long run_nonce;
+
 static void clip_etag(const store_entry *e, const char *suffix, char out[64])
 {
-    snprintf(out, 64, "\"c%lu-%s\"", e->generation, suffix);
+    snprintf(out, 64, "\"%lx-c%lu-%s\"", run_nonce, e->generation, suffix);
 }
 
 static bool not_modified(struct MHD_Connection *c, const char *etag)
@@ -327,7 +369,7 @@ static bool authorized(http_server *s, struct MHD_Connection *c, request *r, enu
     const char *header = MHD_lookup_connection_value(c, MHD_HEADER_KIND, "Authorization");
     size_t want = strlen(token);
     bool ok = false;
-    if (header && strncmp(header, "Bearer ", 7) == 0) {
+    if (header && strncasecmp(header, "Bearer ", 7) == 0) {
         const char *given = header + 7;
         size_t have = strlen(given);
         unsigned char diff = (unsigned char)(have != want);
@@ -499,7 +541,7 @@ static enum MHD_Result h_frame(http_server *s, struct MHD_Connection *c, request
         return out;
     }
     char etag[64];
-    snprintf(etag, sizeof etag, "\"c%lu-f%lld\"", e->generation, n);
+    snprintf(etag, sizeof etag, "\"%lx-c%lu-f%lld\"", run_nonce, e->generation, n);
     if (not_modified(c, etag)) {
         store_entry_release(e);
         return send_empty(s, c, r, 304, etag);
@@ -1248,6 +1290,12 @@ int http_start(const http_context *context, http_server **server_out, bvhd_error
         return bvhd_error_set(err, BVHD_E_NOMEM, 0, 0, "out of memory");
     s->context = *context;
     pthread_mutex_init(&s->upload_lock, NULL);
+    if (run_nonce == 0) {
+        struct timespec ts;
+        clock_gettime(CLOCK_REALTIME, &ts);
+        run_nonce = ((unsigned long)ts.tv_sec * 1000003UL) ^ (unsigned long)ts.tv_nsec ^
+                    ((unsigned long)getpid() << 16);
+    }
     const config *cfg = context->cfg;
     struct sockaddr_storage address;
     memset(&address, 0, sizeof address);
@@ -1255,17 +1303,19 @@ int http_start(const http_context *context, http_server **server_out, bvhd_error
                      MHD_USE_ERROR_LOG;
     struct sockaddr_in *v4 = (struct sockaddr_in *)&address;
     struct sockaddr_in6 *v6 = (struct sockaddr_in6 *)&address;
-    if (inet_pton(AF_INET, cfg->bind, &v4->sin_addr) == 1) {
+    const char *bind_address = strcmp(cfg->bind, "localhost") == 0 ? "127.0.0.1" : cfg->bind;
+    if (inet_pton(AF_INET, bind_address, &v4->sin_addr) == 1) {
         v4->sin_family = AF_INET;
         v4->sin_port = htons((uint16_t)cfg->port);
-    } else if (inet_pton(AF_INET6, cfg->bind, &v6->sin6_addr) == 1) {
+    } else if (inet_pton(AF_INET6, bind_address, &v6->sin6_addr) == 1) {
         v6->sin6_family = AF_INET6;
         v6->sin6_port = htons((uint16_t)cfg->port);
         flags |= MHD_USE_IPv6;
     } else {
         free(s);
         return bvhd_error_set(err, BVHD_E_ARGUMENT, 0, 0,
-                              "bind address '%s' is not an IPv4 or IPv6 address", cfg->bind);
+                              "config key 'bind': '%s' is not an IPv4 or IPv6 address (or localhost)",
+                              cfg->bind);
     }
     long cores = sysconf(_SC_NPROCESSORS_ONLN);
     unsigned threads = cfg->threads > 0 ? (unsigned)cfg->threads : (unsigned)(cores > 0 ? cores : 1);
@@ -1275,6 +1325,7 @@ int http_start(const http_context *context, http_server **server_out, bvhd_error
                                  MHD_OPTION_CONNECTION_TIMEOUT, (unsigned)cfg->connection_timeout_s,
                                  MHD_OPTION_NOTIFY_COMPLETED, on_completed, s,
                                  MHD_OPTION_CONNECTION_LIMIT, 4096U,
+                                 MHD_OPTION_UNESCAPE_CALLBACK, unescape, NULL,
                                  MHD_OPTION_END);
     if (s->daemon == NULL) {
         pthread_mutex_destroy(&s->upload_lock);

@@ -53,7 +53,7 @@ static int path_is_clean(const char *url_path)
         if (n == 0 && end) /* "//" */
             return 0;
         for (size_t i = 0; i < n; i++)
-            if (p[i] == '\\' || (unsigned char)p[i] < 0x20)
+            if (p[i] == '\\' || (unsigned char)p[i] < 0x20 || (unsigned char)p[i] == 0x7f)
                 return 0;
         if (!end)
             break;

@@ -898,10 +898,14 @@ int stream_start(const config *cfg, store *clips, metrics *stats, stream **strea
     struct lws_context_creation_info info;
     memset(&info, 0, sizeof info);
     info.port = cfg->ws_port;
-    info.iface = cfg->bind;
+    info.iface = strcmp(cfg->bind, "localhost") == 0 ? "127.0.0.1" : cfg->bind;
     info.protocols = protocols;
     info.user = st;
     info.options = LWS_SERVER_OPTION_VALIDATE_UTF8;
+    /* an IPv4 bind address is only honoured with IPv6 off */
+    const char *bind_address = strcmp(cfg->bind, "localhost") == 0 ? "127.0.0.1" : cfg->bind;
+    if (strchr(bind_address, ':') == NULL)
+        info.options |= LWS_SERVER_OPTION_DISABLE_IPV6;
     info.retry_and_idle_policy = &st->retry;
     info.ka_time = 0;
     info.max_http_header_pool = 64;
