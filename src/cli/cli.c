@@ -15,6 +15,7 @@
 
 #include "api/encode.h"
 #include "core/number.h"
+#include "server/atomic_file.h"
 
 int cli_read_file(const char *path, char **data_out, size_t *length_out)
 {
@@ -132,35 +133,9 @@ int cli_usage_error(const char *subcommand, const char *format, ...)
 
 int cli_write_file(const char *path, const char *data, size_t length)
 {
-    size_t path_length = strlen(path);
-    char *temporary = malloc(path_length + 16);
-    if (temporary == NULL)
-        return -1;
-    snprintf(temporary, path_length + 16, "%s.tmpXXXXXX", path);
-    int fd = mkstemp(temporary);
-    if (fd < 0) {
+    if (atomic_file_write(path, data, length)) {
         fprintf(stderr, "%s: %s\n", path, strerror(errno));
-        free(temporary);
         return -1;
     }
-    size_t written = 0;
-    while (written < length) {
-        ssize_t n = write(fd, data + written, length - written);
-        if (n < 0 && errno == EINTR)
-            continue;
-        if (n <= 0)
-            break;
-        written += (size_t)n;
-    }
-    int failed = written != length || fchmod(fd, 0644) || fsync(fd);
-    if (close(fd))
-        failed = 1;
-    if (!failed && rename(temporary, path))
-        failed = 1;
-    if (failed) {
-        fprintf(stderr, "%s: %s\n", path, strerror(errno));
-        unlink(temporary);
-    }
-    free(temporary);
-    return failed ? -1 : 0;
+    return 0;
 }

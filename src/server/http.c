@@ -34,6 +34,7 @@
 #include "core/fk.h"
 #include "core/number.h"
 #include "core/sample.h"
+#include "server/atomic_file.h"
 #include "server/static_files.h"
 
 struct http_server {
@@ -396,48 +397,6 @@ static bool authorized(http_server *s, struct MHD_Connection *c, request *r, enu
     return true;
 }
 
-/* Write data to dir/name atomically: temporary file, fsync, rename, fsync
- * of the directory. Returns 0 or -1 with errno set. */
-static int write_atomically(const char *dir, const char *name, const char *data, size_t length)
-{
-    char path[PATH_MAX], temporary[PATH_MAX];
-    if (snprintf(path, sizeof path, "%s/%s", dir, name) >= (int)sizeof path ||
-        snprintf(temporary, sizeof temporary, "%s/.%s.XXXXXX", dir, name) >= (int)sizeof temporary) {
-        errno = ENAMETOOLONG;
-        return -1;
-    }
-    int fd = mkstemp(temporary);
-    if (fd < 0)
-        return -1;
-    size_t written = 0;
-    while (written < length) {
-        ssize_t n = write(fd, data + written, length - written);
-        if (n < 0 && errno == EINTR)
-            continue;
-        if (n <= 0)
-            break;
-        written += (size_t)n;
-    }
-    int saved = 0;
-    if (written != length || fchmod(fd, 0644) || fsync(fd))
-        saved = errno ? errno : EIO;
-    if (close(fd) && !saved)
-        saved = errno;
-    if (!saved && rename(temporary, path))
-        saved = errno;
-    if (saved) {
-        unlink(temporary);
-        errno = saved;
-        return -1;
-    }
-    int dir_fd = open(dir, O_RDONLY | O_DIRECTORY | O_CLOEXEC);
-    if (dir_fd >= 0) {
-        fsync(dir_fd);
-        close(dir_fd);
-    }
-    return 0;
-}
-
 static enum MHD_Result put_clip(http_server *s, struct MHD_Connection *c, request *r,
                                 const char *id)
 {
@@ -456,10 +415,10 @@ static enum MHD_Result put_clip(http_server *s, struct MHD_Connection *c, reques
         return send_error_line(s, c, r, 422, bvhd_code_name(err.code), err.line, "line %d: %s",
                                err.line, err.message);
     json_t *info = api_info_new(clip, id);
-    char name[160];
-    snprintf(name, sizeof name, "%s.bvh", id);
+    char path[PATH_MAX];
+    snprintf(path, sizeof path, "%s/%s.bvh", cfg->clips_dir, id);
     pthread_mutex_lock(&s->upload_lock);
-    int written = write_atomically(cfg->clips_dir, name, r->body ? r->body : "", r->body_length);
+    int written = atomic_file_write(path, r->body ? r->body : "", r->body_length);
     int saved_errno = errno;
     store_entry *entry = written == 0 ? store_entry_new(id, clip, cfg->json_precision) : NULL;
     if (entry) {
@@ -470,8 +429,7 @@ static enum MHD_Result put_clip(http_server *s, struct MHD_Connection *c, reques
     if (written) {
         bvh_clip_free(clip);
         json_decref(info);
-        fprintf(stderr, "bvhd: writing %s/%s failed: %s\n", cfg->clips_dir, name,
-                strerror(saved_errno));
+        fprintf(stderr, "bvhd: writing %s failed: %s\n", path, strerror(saved_errno));
         return send_error(s, c, r, 500, "io", "could not store the clip: %s", strerror(saved_errno));
     }
     if (entry == NULL) {
