@@ -136,10 +136,11 @@ int ik_run(const bvh_clip *clip, const ik_request *request, json_t **result_out,
         for (int k = 0; names && k < count; k++)
             json_array_append_new(names, json_string(clip->joints[path[k]].name));
         *result_out = json_pack(
-            "{s:s, s:b, s:f, s:i, s:o, s:f, s:o, s:o, s:o, s:[f,f,f], s:o}",
+            "{s:s, s:b, s:f, s:f, s:i, s:o, s:f, s:o, s:o, s:o, s:[f,f,f], s:o}",
             "solver", ik_solver_name(request->options.solver),
             "reached", result.reached,
             "error", result.error,
+            "tolerance", result.tolerance,
             "iterations", result.iterations,
             "trace", numbers_new(trace, result.iterations),
             "elapsed_us", elapsed,

@@ -2,8 +2,8 @@
  *
  * Shared by `bvhd ik`, `bvhd ik-compare`, POST /ik and the stream's ik
  * messages, so they all answer with the same object:
- *   {"solver","reached","error","iterations","trace":[error after each
- *    iteration],"elapsed_us","chain":[joint names base→end],"frame":{FRAME},
+ *   {"solver","reached","error","tolerance","iterations","trace":[error
+ *    after each iteration],"elapsed_us","chain":[joint names base→end],"frame":{FRAME},
  *    "rotations":[[x,y,z,w] local rotation of every joint],
  *    "root_position":[x,y,z],"channels":[one MOTION row]}
  * `channels` reproduces the solved pose exactly when fed to FK or written

@@ -351,7 +351,8 @@ static enum MHD_Result h_clips(http_server *s, struct MHD_Connection *c, request
         store_entry_release(list[i]);
     }
     free(list);
-    json_t *body = json_pack("{s:o}", "clips", clips);
+    json_t *body = json_pack("{s:o, s:b}", "clips", clips, "uploads",
+                             s->context.cfg->admin_token[0] != '\0');
     if (body && s->context.ws_port > 0)
         json_object_set_new(body, "stream",
                             json_pack("{s:i, s:s, s:s}", "port", s->context.ws_port, "path",

@@ -656,6 +656,8 @@ static void on_message(session *ss, const char *text, size_t length)
         on_ik(ss, m);
     } else if (strcmp(type, "ik_clear") == 0) {
         ss->ik_on = false;
+        if (ss->subscribed && ss->paused) /* show the motion's own pose again */
+            emit_frame(ss, ss->anchor_t, -1);
         send_json(ss, json_pack("{s:s, s:s}", "type", "ack", "of", "ik_clear"));
     } else if (!ss->subscribed) {
         send_error(ss, "bad_argument", "'%.32s' needs a subscription first", type);
@@ -677,10 +679,19 @@ static void on_message(session *ss, const char *text, size_t length)
         }
         send_json(ss, state_message(ss, "resume"));
     } else if (strcmp(type, "seek") == 0) {
-        double t;
-        json_t *tv = json_object_get(m, "t");
-        if (!json_is_number(tv) || !isfinite(t = json_number_value(tv))) {
-            send_error(ss, "bad_argument", "seek needs \"t\": seconds");
+        double t = 0.0;
+        json_t *tv = json_object_get(m, "t"), *fv = json_object_get(m, "frame");
+        bool ok = false;
+        if (fv && json_is_integer(fv)) {
+            /* by frame number: exact, whatever the printed frame time */
+            t = (double)json_integer_value(fv) * ss->entry->clip->frame_time_s;
+            ok = true;
+        } else if (tv && json_is_number(tv) && isfinite(json_number_value(tv))) {
+            t = json_number_value(tv);
+            ok = true;
+        }
+        if (!ok) {
+            send_error(ss, "bad_argument", "seek needs \"t\": seconds, or \"frame\": a frame number");
         } else {
             ss->anchor_t = t;
             ss->anchor_mono = now;
