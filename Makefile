@@ -119,6 +119,7 @@ bench: $(BUILD)/bench/bench_core $(BUILD)/bench/bench_ik $(BUILD)/bvhd
 	$(BUILD)/bench/bench_core $(BVHD_SHARED_BVH)
 	$(BUILD)/bench/bench_ik clips/walk.bvh
 	bench/bench_http.sh $(BUILD)/bvhd
+	bench/bench_stream.sh $(BUILD)/bvhd
 
 clean:
 	rm -rf $(BUILD)

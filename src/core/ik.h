@@ -102,7 +102,7 @@ double ik_chain_length(const ik_chain *chain);
  * end joint toward `target`. Writes the solved local pose to out_rotations
  * and out_translations (joint_count entries each; may not alias the input),
  * and fills result. Returns 0; BVHD_E_ARGUMENT for a non-finite target or
- * pole, bad options, or a two_bone chain that is not exactly three joints
+ * pole (or a coordinate beyond 1e100, whose distances would overflow), bad options, or a two_bone chain that is not exactly three joints
  * with two pivots; BVHD_E_ARGUMENT also when the solved pose moves the root
  * but the root has no position channels to carry the move. */
 int ik_solve(ik_chain *chain, const ik_options *options, const double *in_rotations,

@@ -424,6 +424,10 @@ int ik_solve(ik_chain *chain, const ik_options *options, const double *in_rotati
         options = &defaults;
     if (!(isfinite(target[0]) && isfinite(target[1]) && isfinite(target[2])))
         return bvhd_error_set(err, BVHD_E_ARGUMENT, 0, 0, "the target is not a finite point");
+    /* distances to such a target overflow double precision */
+    if (fabs(target[0]) > 1e100 || fabs(target[1]) > 1e100 || fabs(target[2]) > 1e100)
+        return bvhd_error_set(err, BVHD_E_ARGUMENT, 0, 0,
+                              "the target is too far away (coordinates beyond 1e100)");
     if ((unsigned)options->solver >= IK_SOLVER_COUNT)
         return bvhd_error_set(err, BVHD_E_ARGUMENT, 0, 0, "unknown solver");
     int max_iterations = options->max_iterations ? options->max_iterations : IK_DEFAULT_ITERATIONS;

@@ -27,7 +27,7 @@
 #include "core/ik.h"
 #include "core/sample.h"
 
-enum { CONTROL_QUEUE = 16, MAX_SESSIONS_LISTED = 100000 };
+enum { MAX_SESSIONS_LISTED = 100000 };
 
 /* ======================================================================
  * clocks
@@ -86,8 +86,9 @@ typedef struct session {
     message pending;              /* the one frame waiting to be written */
     size_t pending_capacity;
     bool has_pending;
-    message control[CONTROL_QUEUE];
-    int control_head, control_count;
+    message *control;             /* ring of control messages, control_capacity slots */
+    int control_head, control_count, control_capacity;
+    bool end_after_frame;         /* send "end" once the waiting frame is written */
     atomic_ulong frames_sent, frames_dropped;
 
     /* input */
@@ -130,7 +131,7 @@ static bool queue_control(session *ss, char *json_text)
 {
     if (json_text == NULL)
         return false;
-    if (ss->control_count == CONTROL_QUEUE) {
+    if (ss->control_count == ss->control_capacity) {
         free(json_text);
         return false;
     }
@@ -138,7 +139,7 @@ static bool queue_control(session *ss, char *json_text)
     free(json_text);
     if (m.data == NULL)
         return false;
-    ss->control[(ss->control_head + ss->control_count) % CONTROL_QUEUE] = m;
+    ss->control[(ss->control_head + ss->control_count) % ss->control_capacity] = m;
     ss->control_count++;
     lws_callback_on_writable(ss->wsi);
     return true;
@@ -317,8 +318,13 @@ static void emit_frame(session *ss, double t, long long live_frame)
         }
         position = t / clip->frame_time_s;
         double nearest = floor(position + 0.5);
-        if (fabs(position - nearest) < 1e-6 && nearest < frames) {
-            position = nearest;
+        if (fabs(position - nearest) < 1e-6) {
+            if (nearest >= frames && ss->loop) { /* a hair below the duration: frame 0 */
+                nearest = 0.0;
+                t = 0.0;
+            }
+            if (nearest < frames)
+                position = nearest;
         }
         frame = (int)floor(position);
         if (frame >= frames)
@@ -425,12 +431,33 @@ static void emit_frame(session *ss, double t, long long live_frame)
  * ====================================================================== */
 
 static void schedule_next(session *ss);
+static void on_timer(lws_sorted_usec_list_t *timer);
+static void schedule_watch(session *ss);
+
+/* While paused (or ended), look at the clip once a second, so that a
+ * deleted clip ends the subscription even when no frame is due. */
+static void schedule_watch(session *ss)
+{
+    lws_sul_schedule(ss->owner->context, 0, &ss->timer, on_timer, (lws_usec_t)1000000);
+}
 
 static void on_timer(lws_sorted_usec_list_t *timer)
 {
     session *ss = lws_container_of(timer, session, timer);
-    if (!ss->subscribed || ss->paused || ss->ended)
+    if (!ss->subscribed)
         return;
+    if (ss->paused || ss->ended) {
+        store_entry *current = store_get(ss->owner->clips, ss->clip_id);
+        if (current == NULL) {
+            send_error(ss, "clip_deleted", "clip '%s' was deleted; the stream has ended",
+                       ss->clip_id);
+            end_subscription(ss);
+            return;
+        }
+        store_entry_release(current);
+        schedule_watch(ss);
+        return;
+    }
     if (ss->live) {
         double ft = ss->entry->clip->frame_time_s;
         long long absolute = (long long)floor(realtime_s() / ft + 1e-9);
@@ -441,11 +468,17 @@ static void on_timer(lws_sorted_usec_list_t *timer)
         emit_frame(ss, t, -1);
         if (ss->subscribed && !ss->loop && ss->entry) {
             double last = (ss->entry->clip->frame_count - 1) * ss->entry->clip->frame_time_s;
-            if ((ss->speed > 0 && t >= last) || (ss->speed < 0 && t <= 0)) {
+            double slack = 1e-9 * (last > 1.0 ? last : 1.0);
+            if ((ss->speed > 0 && t >= last - slack) || (ss->speed < 0 && t <= slack)) {
                 ss->ended = true;
                 ss->paused = true;
                 ss->anchor_t = ss->speed > 0 ? last : 0.0;
-                send_json(ss, json_pack("{s:s, s:f}", "type", "end", "t", ss->anchor_t));
+                /* "end" follows the last frame on the wire */
+                if (ss->has_pending)
+                    ss->end_after_frame = true;
+                else
+                    send_json(ss, json_pack("{s:s, s:f}", "type", "end", "t", ss->anchor_t));
+                schedule_watch(ss);
                 return;
             }
         }
@@ -482,8 +515,10 @@ static void schedule_next(session *ss)
         }
         delay = due - now;
     }
-    if (delay < 0)
+    if (!(delay > 0))
         delay = 0;
+    if (delay > 60.0) /* never more than a minute between looks */
+        delay = 60.0;
     lws_sul_schedule(ss->owner->context, 0, &ss->timer, on_timer, (lws_usec_t)(delay * 1e6));
 }
 
@@ -538,8 +573,8 @@ static void on_subscribe(session *ss, json_t *m)
     json_t *live = json_object_get(m, "live"), *loop = json_object_get(m, "loop"),
            *format = json_object_get(m, "format");
     const char *problem = NULL;
-    if (!number_field(m, "fps", &fps) || !(fps > 0 && fps <= 240))
-        problem = "\"fps\" must be a number in (0, 240]";
+    if (!number_field(m, "fps", &fps) || !(fps >= 0.1 && fps <= 240))
+        problem = "\"fps\" must be a number from 0.1 to 240";
     else if (!number_field(m, "speed", &speed) || !(fabs(speed) <= 16))
         problem = "\"speed\" must be a number in [-16, 16]";
     else if (!number_field(m, "from", &from))
@@ -654,6 +689,8 @@ static void on_message(session *ss, const char *text, size_t length)
         on_subscribe(ss, m);
     } else if (strcmp(type, "ik") == 0) {
         on_ik(ss, m);
+    } else if (strcmp(type, "ping") == 0) {
+        send_json(ss, json_pack("{s:s}", "type", "pong"));
     } else if (strcmp(type, "ik_clear") == 0) {
         ss->ik_on = false;
         if (ss->subscribed && ss->paused) /* show the motion's own pose again */
@@ -661,14 +698,14 @@ static void on_message(session *ss, const char *text, size_t length)
         send_json(ss, json_pack("{s:s, s:s}", "type", "ack", "of", "ik_clear"));
     } else if (!ss->subscribed) {
         send_error(ss, "bad_argument", "'%.32s' needs a subscription first", type);
-    } else if (ss->live && strcmp(type, "ping") != 0) {
+    } else if (ss->live) {
         send_error(ss, "bad_argument", "a live subscription follows the shared clock: '%.32s' "
                    "does not apply", type);
     } else if (strcmp(type, "pause") == 0) {
         ss->anchor_t = playback_time(ss, now);
         ss->anchor_mono = now;
         ss->paused = true;
-        lws_sul_cancel(&ss->timer);
+        schedule_watch(ss);
         send_json(ss, state_message(ss, "pause"));
     } else if (strcmp(type, "resume") == 0) {
         if (ss->paused) {
@@ -778,8 +815,14 @@ static int on_event(struct lws *wsi, enum lws_callback_reasons reason, void *use
         ss->fps = 30;
         ss->speed = 1;
         ss->rate_window = monotonic_s();
+        /* room for a second's worth of replies at the message rate limit:
+         * only a client that sends and never reads fills it */
+        ss->control_capacity = st->cfg->ws_max_messages_per_s + 16;
+        ss->control = calloc((size_t)ss->control_capacity, sizeof *ss->control);
         long clients = atomic_fetch_add(&st->stats->ws_clients, 1) + 1;
         register_session(st, ss);
+        if (ss->control == NULL)
+            return close_with(wsi, LWS_CLOSE_STATUS_UNEXPECTED_CONDITION, "out of memory");
         if (clients > st->cfg->ws_max_clients)
             return close_with(wsi, LWS_CLOSE_STATUS_POLICY_VIOLATION, "too many clients");
         size_t count;
@@ -817,7 +860,7 @@ static int on_event(struct lws *wsi, enum lws_callback_reasons reason, void *use
         else
             on_message(ss, ss->rx, ss->rx_length);
         ss->rx_length = 0;
-        if (ss->control_count == CONTROL_QUEUE)
+        if (ss->control_count == ss->control_capacity)
             return close_with(wsi, LWS_CLOSE_STATUS_POLICY_VIOLATION, "not reading replies");
         return 0;
     }
@@ -838,12 +881,16 @@ static int on_event(struct lws *wsi, enum lws_callback_reasons reason, void *use
             return -1;
         if (control) {
             free(m->data);
-            ss->control_head = (ss->control_head + 1) % CONTROL_QUEUE;
+            ss->control_head = (ss->control_head + 1) % ss->control_capacity;
             ss->control_count--;
         } else {
             ss->has_pending = false;
             atomic_fetch_add_explicit(&ss->frames_sent, 1, memory_order_relaxed);
             atomic_fetch_add_explicit(&st->stats->ws_frames_sent, 1, memory_order_relaxed);
+            if (ss->end_after_frame) {
+                ss->end_after_frame = false;
+                send_json(ss, json_pack("{s:s, s:f}", "type", "end", "t", ss->anchor_t));
+            }
         }
         if (ss->control_count || ss->has_pending)
             lws_callback_on_writable(wsi);
@@ -857,9 +904,10 @@ static int on_event(struct lws *wsi, enum lws_callback_reasons reason, void *use
         end_subscription(ss);
         while (ss->control_count) {
             free(ss->control[ss->control_head].data);
-            ss->control_head = (ss->control_head + 1) % CONTROL_QUEUE;
+            ss->control_head = (ss->control_head + 1) % ss->control_capacity;
             ss->control_count--;
         }
+        free(ss->control);
         free(ss->pending.data);
         free(ss->pose);
         free(ss->trace);
@@ -958,38 +1006,56 @@ void stream_stop(stream *st)
     free(st);
 }
 
+/* Append one per-client metric family (HELP, TYPE and a line per client). */
+static void append_family(char **text, size_t *length, size_t *capacity, const char *header,
+                          const char *name, stream *st, bool dropped)
+{
+    size_t need = strlen(header) + 1;
+    for (int pass = 0; pass < 2; pass++) {
+        if (pass == 1) {
+            if (*length + need + 1 > *capacity) {
+                size_t grown_capacity = (*length + need + 1) * 2;
+                char *grown = realloc(*text, grown_capacity);
+                if (grown == NULL)
+                    return;
+                *text = grown;
+                *capacity = grown_capacity;
+            }
+            *length += (size_t)snprintf(*text + *length, *capacity - *length, "%s", header);
+        }
+        for (size_t i = 0; i < st->session_count && i < MAX_SESSIONS_LISTED; i++) {
+            session *ss = st->sessions[i];
+            unsigned long value = atomic_load_explicit(dropped ? &ss->frames_dropped : &ss->frames_sent,
+                                                       memory_order_relaxed);
+            char line[128];
+            int n = snprintf(line, sizeof line, "%s{client=\"%lu\"} %lu\n", name, ss->id, value);
+            if (n < 0)
+                continue;
+            if (pass == 0)
+                need += (size_t)n;
+            else
+                *length += (size_t)snprintf(*text + *length, *capacity - *length, "%s", line);
+        }
+    }
+}
+
 char *stream_client_metrics(void *arg)
 {
     stream *st = arg;
-    size_t capacity = 512, length = 0;
+    size_t capacity = 1024, length = 0;
     char *text = malloc(capacity);
     if (text == NULL)
         return NULL;
-    length += (size_t)snprintf(text, capacity,
-                               "# HELP bvhd_websocket_client_frames_dropped Frames replaced before "
-                               "this client took them.\n"
-                               "# TYPE bvhd_websocket_client_frames_dropped gauge\n");
+    text[0] = '\0';
     pthread_mutex_lock(&st->sessions_lock);
-    for (size_t i = 0; i < st->session_count && i < MAX_SESSIONS_LISTED; i++) {
-        session *ss = st->sessions[i];
-        char line[256];
-        int n = snprintf(line, sizeof line,
-                         "bvhd_websocket_client_frames_dropped{client=\"%lu\"} %lu\n"
-                         "bvhd_websocket_client_frames_sent{client=\"%lu\"} %lu\n",
-                         ss->id, atomic_load_explicit(&ss->frames_dropped, memory_order_relaxed),
-                         ss->id, atomic_load_explicit(&ss->frames_sent, memory_order_relaxed));
-        if (n < 0)
-            continue;
-        if (length + (size_t)n + 1 > capacity) {
-            capacity = (capacity + (size_t)n) * 2;
-            char *grown = realloc(text, capacity);
-            if (grown == NULL)
-                break;
-            text = grown;
-        }
-        memcpy(text + length, line, (size_t)n + 1);
-        length += (size_t)n;
-    }
+    append_family(&text, &length, &capacity,
+                  "# HELP bvhd_websocket_client_frames_dropped Frames replaced or skipped before this "
+                  "client took them.\n# TYPE bvhd_websocket_client_frames_dropped counter\n",
+                  "bvhd_websocket_client_frames_dropped", st, true);
+    append_family(&text, &length, &capacity,
+                  "# HELP bvhd_websocket_client_frames_sent Frames written to this client.\n"
+                  "# TYPE bvhd_websocket_client_frames_sent counter\n",
+                  "bvhd_websocket_client_frames_sent", st, false);
     pthread_mutex_unlock(&st->sessions_lock);
     return text;
 }

@@ -1,0 +1,91 @@
+#!/usr/bin/env bash
+# bench_stream.sh - load benchmark of bvhd's WebSocket pose stream.
+#
+#   bench/bench_stream.sh [BVHD_BINARY]        (default build/bvhd)
+#
+# Builds nothing. Starts `BVHD_BINARY serve` on the project's clips/ (access
+# log off, ws_max_clients raised, loopback, free ports) from a temporary
+# config, runs bench/bench_stream.mjs against it (N concurrent 60 fps
+# streams of walk, JSON then binary, N = 50, 100, 200, ... until under 99 %
+# of frames arrive on time), and stops the daemon. The definitions (on time,
+# expected, CPU per 1000 frames) are at the top of bench/bench_stream.mjs;
+# the load client shares the machine's cores with bvhd, and says so.
+#
+# Knobs (environment): BENCH_STREAM_WINDOW (s measured per step, default 3),
+# BENCH_STREAM_LEVELS (default 50,100,200,400,800,1600,3200),
+# BENCH_STREAM_FPS (60), BENCH_STREAM_BUDGET (s for the client, default 75).
+# About 60-80 s with the defaults.
+#
+# Needs node and the npm package ws (npm ci in the project). Exit status is 1
+# when something is missing or the daemon does not come up; speed never
+# decides the exit status.
+set -euo pipefail
+
+self=$(basename "$0")
+root=$(cd "$(dirname "$0")/.." && pwd)
+
+die() {
+    echo "$self: $*" >&2
+    exit 1
+}
+
+bvhd=${1:-$root/build/bvhd}
+[ -x "$bvhd" ] || die "no bvhd binary at $bvhd (build it with make)"
+bvhd=$(cd "$(dirname "$bvhd")" && pwd)/$(basename "$bvhd")
+command -v node >/dev/null 2>&1 || die "node is missing"
+[ -d "$root/node_modules/ws" ] || die "the npm package ws is missing: run npm ci in $root"
+[ -r "$root/clips/walk.bvh" ] || die "no clip at $root/clips/walk.bvh"
+
+tmp=
+bvhd_pid=
+cleanup() {
+    if [ -n "$bvhd_pid" ] && kill -0 "$bvhd_pid" 2>/dev/null; then
+        kill -TERM "$bvhd_pid" 2>/dev/null || true
+        # bounded: SIGKILL after 5 s
+        for _ in $(seq 50); do kill -0 "$bvhd_pid" 2>/dev/null || break; sleep 0.1; done
+        kill -KILL "$bvhd_pid" 2>/dev/null || true
+    fi
+    [ -n "$bvhd_pid" ] && { wait "$bvhd_pid" 2>/dev/null || true; }
+    [ -n "$tmp" ] && rm -rf "$tmp"
+    return 0
+}
+trap cleanup EXIT
+trap 'exit 130' INT
+trap 'exit 143' TERM
+
+tmp=$(mktemp -d "${TMPDIR:-/tmp}/bench_stream.XXXXXX")
+cat >"$tmp/bvhd.json" <<JSON
+{
+  "_comment": "bench_stream.sh: loopback, free ports, no access log, room for many stream clients",
+  "bind": "127.0.0.1",
+  "port": 0,
+  "ws_port": 0,
+  "clips_dir": "$root/clips",
+  "web_dir": "$tmp",
+  "access_log": false,
+  "ws_max_clients": 8000
+}
+JSON
+
+# more descriptors than clients: one per stream, plus the HTTP side
+ulimit -n 16384 2>/dev/null || ulimit -n "$(ulimit -Hn)" 2>/dev/null || true
+
+"$bvhd" serve --config "$tmp/bvhd.json" 2>"$tmp/bvhd.log" &
+bvhd_pid=$!
+http_port=
+for _ in $(seq 100); do
+    http_port=$(sed -n 's|^bvhd: listening on http://127\.0\.0\.1:\([0-9][0-9]*\)/.*|\1|p' "$tmp/bvhd.log")
+    [ -n "$http_port" ] && break
+    kill -0 "$bvhd_pid" 2>/dev/null || break
+    sleep 0.1
+done
+[ -n "$http_port" ] || { cat "$tmp/bvhd.log" >&2; die "bvhd did not start"; }
+
+echo "bvhd: $bvhd (pid $bvhd_pid), http://127.0.0.1:$http_port/"
+status=0
+node "$root/bench/bench_stream.mjs" --url "http://127.0.0.1:$http_port" --pid "$bvhd_pid" \
+    --fps "${BENCH_STREAM_FPS:-60}" --window "${BENCH_STREAM_WINDOW:-3}" \
+    --levels "${BENCH_STREAM_LEVELS:-50,100,200,400,800,1600,3200}" \
+    --budget "${BENCH_STREAM_BUDGET:-75}" || status=$?
+kill -0 "$bvhd_pid" 2>/dev/null || { cat "$tmp/bvhd.log" >&2; die "bvhd died during the benchmark"; }
+exit "$status"
