@@ -961,7 +961,10 @@ describe('stream: one daemon over walk.bvh (and a wide clip)', () => {
     const receivedBefore = clients.map((c) => c.messages.filter(isFrame).length);
     const text = await getMetrics(server);
     const received = clients.map((c) => c.messages.filter(isFrame).length);
-    assert.equal(metric(text, 'bvhd_websocket_clients'), before + 3);
+    // a client of an earlier test may still be closing, so compare the gauge with the
+    // clients listed in the same scrape rather than with the count before
+    assert.equal(metric(text, 'bvhd_websocket_clients'), Object.keys(clientCounters(text)).length);
+    assert.ok(metric(text, 'bvhd_websocket_clients') >= 3);
     assert.match(text, /^# TYPE bvhd_websocket_clients gauge$/m);
     assert.match(text, /^# TYPE bvhd_websocket_frames_sent_total counter$/m);
     assert.match(text, /^# TYPE bvhd_websocket_frames_dropped_total counter$/m);
@@ -978,7 +981,7 @@ describe('stream: one daemon over walk.bvh (and a wide clip)', () => {
     assert.ok(received[0] >= 15 && received[1] >= 15 && received[2] === 0);
     assert.ok(metric(text, 'bvhd_websocket_frames_sent_total') >= receivedBefore[0] + receivedBefore[1]);
     for (const c of clients) c.close();
-    await eventually(async () => metric(await getMetrics(server), 'bvhd_websocket_clients') === before, 3000,
+    await eventually(async () => metric(await getMetrics(server), 'bvhd_websocket_clients') <= before, 3000,
       'bvhd_websocket_clients back down after the clients closed');
     const gone = clientCounters(await getMetrics(server));
     for (const id of fresh) assert.equal(gone[id], undefined, `client ${id} still listed after it closed`);
