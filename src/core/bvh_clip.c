@@ -8,6 +8,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "bulk.h"
 #include "fk.h"
 #include "quat.h"
 
@@ -73,7 +74,9 @@ int bvh_clip_new(const bvh_joint *joints, int joint_count, int frame_count,
     clip->frame_count = frame_count;
     clip->frame_time_s = frame_time_s;
     size_t values = (size_t)frame_count * (size_t)clip->channel_count;
-    clip->motion = calloc(values ? values : 1, sizeof *clip->motion);
+    clip->motion = bulk_alloc((values ? values : 1) * sizeof *clip->motion);
+    if (clip->motion)
+        memset(clip->motion, 0, (values ? values : 1) * sizeof *clip->motion);
     if (clip->motion == NULL) {
         bvh_clip_free(clip);
         return bvhd_error_set(err, BVHD_E_NOMEM, 0, 0, "out of memory");
@@ -163,8 +166,8 @@ int bvh_clip_derive(bvh_clip *clip, bvhd_error *err)
     size_t entries = (size_t)clip->frame_count * (size_t)clip->joint_count;
     if (entries == 0)
         entries = 1;
-    double *rotations = malloc(entries * 4 * sizeof *rotations);
-    double *translations = malloc(entries * 3 * sizeof *translations);
+    double *rotations = bulk_alloc(entries * 4 * sizeof *rotations);
+    double *translations = bulk_alloc(entries * 3 * sizeof *translations);
     if (rotations == NULL || translations == NULL) {
         free(rotations);
         free(translations);

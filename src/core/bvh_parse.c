@@ -19,6 +19,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "bulk.h"
 #include "number.h"
 
 /* ======================================================================
@@ -565,7 +566,7 @@ static int parse_motion(parser *ps)
         capacity = bound;
     if (capacity < channels)
         capacity = channels;
-    double *values = malloc(capacity * sizeof *values);
+    double *values = bulk_alloc(capacity * sizeof *values);
     if (values == NULL)
         return fail(ps, BVHD_E_NOMEM, frames_line, "%s", "out of memory");
     size_t count = 0;

@@ -1,0 +1,34 @@
+/* bulk.h - allocation of the large per-frame arrays of a clip.
+ *
+ * A clip's motion and derived arrays are written once, front to back, at
+ * load time. Fresh pages cost a fault each (10+ us on virtual machines),
+ * which can take longer than the parsing itself. Arrays of 2 MiB and more
+ * are therefore aligned to 2 MiB and marked for transparent huge pages
+ * (Linux madvise(MADV_HUGEPAGE), a hint only: without it they are plain
+ * pages). The memory is released with free(). Not part of the public API.
+ */
+#ifndef BVHD_CORE_BULK_H
+#define BVHD_CORE_BULK_H
+
+#include <stddef.h>
+#include <stdlib.h>
+#include <sys/mman.h>
+
+enum { BULK_HUGE_PAGE = 2 * 1024 * 1024 };
+
+/* Uninitialised memory for `size` bytes, or NULL. */
+static inline void *bulk_alloc(size_t size)
+{
+    if (size < BULK_HUGE_PAGE)
+        return malloc(size ? size : 1);
+    size_t rounded = (size + BULK_HUGE_PAGE - 1) / BULK_HUGE_PAGE * BULK_HUGE_PAGE;
+    void *memory = NULL;
+    if (posix_memalign(&memory, BULK_HUGE_PAGE, rounded) != 0)
+        return NULL;
+#ifdef MADV_HUGEPAGE
+    madvise(memory, rounded, MADV_HUGEPAGE);
+#endif
+    return memory;
+}
+
+#endif
