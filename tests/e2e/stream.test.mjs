@@ -426,6 +426,25 @@ describe('stream: one daemon over walk.bvh (and a wide clip)', () => {
     assert.ok(frames.at(-1).t >= 1.9, `the schedule fell behind: last t ${frames.at(-1).t} after 2 s`);
   });
 
+  test('no drift: 60 fps for 10 s gives 600 ± 2 frames, the last due at 9.983 s', async () => {
+    const client = await StreamClient.open(server.wsPort);
+    const reply = await client.subscribe({ clip: 'walk', fps: 60 });
+    await sleep(10300);
+    client.close();
+    const frames = client.messages.filter(isFrame);
+    assert.ok(frames.length > 0);
+    // count from the first frame's arrival, so connection set-up does not count
+    const first = frames[0].at;
+    const inWindow = frames.filter((f) => f.at >= first && f.at < first + 10000);
+    assert.ok(Math.abs(inWindow.length - 600) <= 2, `${inWindow.length} frames in 10 s at 60 fps, want 600 ± 2`);
+    // frame k shows t = k / 60 (the walk clip loops every 4 s)
+    const last = inWindow.at(-1);
+    const k = Math.round((last.at - first) / 1000 * 60);
+    const off = Math.abs(last.t - ((k / 60) % WALK.duration)) % WALK.duration;
+    assert.ok(Math.min(off, WALK.duration - off) < 0.05, `last frame t ${last.t}, due ${k / 60}`);
+    assert.ok(reply.at <= first);
+  });
+
   test('streamed frames equal GET /clips/walk/frames/{n}', async () => {
     const client = await StreamClient.open(server.wsPort);
     await client.subscribe({ clip: 'walk', from: 1 });
