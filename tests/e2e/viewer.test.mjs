@@ -79,10 +79,10 @@ Frame Time: 0.0333333
 
 const distance = (a, b) => Math.hypot(a[0] - b[0], a[1] - b[1], a[2] - b[2]);
 
-// Chromium logs refused requests as console errors; the upload steps
-// cause these on purpose (401 from the probe without a token, 422 for the
-// broken file).
-const EXPECTED_CONSOLE = /Failed to load resource: the server responded with a status of (401|422)/;
+// Chromium logs refused requests as console errors; the upload step causes
+// one on purpose (422 for the broken file). The page learns from GET /clips
+// whether uploads are on, so it no longer probes with a tokenless PUT (401).
+const EXPECTED_CONSOLE = /Failed to load resource: the server responded with a status of (422)/;
 
 const skip = existsSync(chromiumPath) ? false : `no Chromium at ${chromiumPath}`;
 if (skip && process.env.CI === 'true') throw new Error(`CI=true but ${skip}`);

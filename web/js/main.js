@@ -28,6 +28,7 @@ const LIGHT_DIRECTION = vec3.normalize([0.45, 0.85, 0.35]);
 const state = {
   clips: [],            // GET /clips
   streamInfo: null,     // {port, path, protocol} from GET /clips (or GET /stream-info)
+  uploadsEnabled: true, // GET /clips "uploads": the server has an admin token
   clipId: null,
   clip: null,           // {id, names, parents, endSites, frameCount, frameTime, fps, rest, scale}
   connection: { kind: 'none', connected: false, detail: 'starting' },
@@ -204,6 +205,7 @@ function frameView(positions, offset, choose) {
 async function refreshClips() {
   const list = await api.listClips();
   state.clips = list.clips;
+  state.uploadsEnabled = list.uploads !== false; // an older server without the field: try
   if (list.stream) state.streamInfo = list.stream;
   changed();
   return list;
@@ -472,6 +474,7 @@ canvas.addEventListener('pointerleave', () => {
 attachUploads(document.body, state, {
   changed,
   askToken: () => ui.askToken(),
+  uploadsEnabled: () => state.uploadsEnabled !== false,
   dropping: (on) => ui.setDropping(on),
   async uploaded(info, id) {
     await refreshClips();

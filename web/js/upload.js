@@ -59,12 +59,13 @@ export function attachUploads(target, state, hooks) {
     const text = await file.text();
     let token = sessionStorage.getItem(TOKEN_KEY);
     if (!token) {
-      // ask the server first whether it takes uploads at all: without a
-      // token it refuses before reading the body (403 off, 401 on)
-      try {
-        await putClip(id, '', null);
-      } catch (error) {
-        if (error.status !== 401) {
+      // GET /clips says whether the server takes uploads ("uploads"); when
+      // it does not, show the server's own refusal (403) rather than ask
+      // for a token that cannot help
+      if (!hooks.uploadsEnabled()) {
+        try {
+          await putClip(id, '', null);
+        } catch (error) {
           fail(`upload of ${id} refused: ${describe(error)}`);
           return;
         }
