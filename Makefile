@@ -34,7 +34,7 @@ export BVHD_SHARED_BVH
 run: $(BUILD)/bvhd
 	$(BUILD)/bvhd serve --config config/bvhd.json
 
-.PHONY: run all test unit-test api-test e2e-test bench clean deps test-deps
+.PHONY: run fuzz all test unit-test api-test e2e-test bench clean deps test-deps
 .DEFAULT_GOAL := all
 # keep the objects of test binaries between runs
 .SECONDARY:
@@ -120,6 +120,18 @@ bench: $(BUILD)/bench/bench_core $(BUILD)/bench/bench_ik $(BUILD)/bvhd
 	$(BUILD)/bench/bench_ik clips/walk.bvh
 	bench/bench_http.sh $(BUILD)/bvhd
 	bench/bench_stream.sh $(BUILD)/bvhd
+
+# ---- fuzzing (clang + libFuzzer; not part of make test) -------------------------
+FUZZ_SECONDS ?= 60
+$(BUILD)/fuzz/fuzz_bvh_parse: tests/fuzz/fuzz_bvh_parse.c $(CORE_SRC)
+	@mkdir -p $(dir $@)
+	clang -std=c11 -D_POSIX_C_SOURCE=200809L -D_DEFAULT_SOURCE -g -O1 \
+	    -fsanitize=fuzzer,address,undefined -Isrc $^ -lm -o $@
+
+fuzz: $(BUILD)/fuzz/fuzz_bvh_parse
+	@mkdir -p $(BUILD)/fuzz/corpus
+	$(BUILD)/fuzz/fuzz_bvh_parse -max_total_time=$(FUZZ_SECONDS) -max_len=65536 \
+	    $(BUILD)/fuzz/corpus tests/fuzz/corpus tests/data/malformed
 
 clean:
 	rm -rf $(BUILD)

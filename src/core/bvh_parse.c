@@ -552,6 +552,9 @@ static int parse_motion(parser *ps)
         /* rows without values cannot be counted: a skeleton without
          * channels has one pose, whatever Frames: says */
         clip->frame_count = declared > 0 ? 1 : 0;
+        clip->motion = malloc(sizeof *clip->motion); /* an empty row still has an address */
+        if (clip->motion == NULL)
+            return fail(ps, BVHD_E_NOMEM, frames_line, "%s", "out of memory");
         if (declared > 1)
             bvh_clip_add_warning(clip, "line %d: the skeleton has no channels; Frames: %lld read as "
                                        "one pose", frames_line, declared);
