@@ -1218,6 +1218,39 @@ describe('stream limits: a daemon with small ws_* limits', () => {
   });
 });
 
+describe('stream idle timeout: pings keep idle connections honest', () => {
+  let server;
+  before(async () => {
+    server = await startDaemon({ config: { ws_idle_timeout_s: 4 } });
+  });
+  after(async () => {
+    await stopAll();
+    removeTempDirs();
+  });
+
+  test('a silent client that answers pings stays; one that does not is hung up after the timeout', async () => {
+    const url = `ws://127.0.0.1:${server.wsPort}/stream`;
+    const started = Date.now();
+    const answering = new WebSocket(url, 'bvhd.v1');
+    const mute = new WebSocket(url, 'bvhd.v1', { autoPong: false });
+    let pings = 0;
+    answering.on('ping', () => pings++);
+    const muteClosed = new Promise((resolve) => mute.on('close', (code) => resolve({ code, at: Date.now() })));
+    const { code, at } = await Promise.race([
+      muteClosed,
+      new Promise((_, reject) => setTimeout(() => reject(new Error('the mute client was never hung up')), 10000)),
+    ]);
+    const seconds = (at - started) / 1000;
+    assert.ok(seconds >= 3 && seconds <= 8, `hung up after ${seconds} s, the idle timeout is 4 s`);
+    assert.notEqual(code, 1000);
+    await sleep(Math.max(0, 7000 - (Date.now() - started)));
+    assert.equal(answering.readyState, WebSocket.OPEN, 'the client answering pings was closed');
+    assert.ok(pings >= 2, `${pings} pings in 7 s (every min(timeout / 2, 30) = 2 s)`);
+    answering.close();
+    await stopCleanly(server);
+  });
+});
+
 describe('stream: hostile timing values', () => {
   let server;
   before(async () => {
