@@ -319,8 +319,11 @@ static enum MHD_Result send_json_etag(http_server *s, struct MHD_Connection *c, 
  * handlers
  * ====================================================================== */
 
+/* A route's handler. For routes that name a clip (/clips/{id}/...), `e` is
+ * the clip, looked up by the dispatcher (404 when it does not exist) and
+ * released after the handler returns; otherwise NULL. */
 typedef enum MHD_Result (*handler)(http_server *s, struct MHD_Connection *c, request *r,
-                                   const char *method, char **params);
+                                   const char *method, char **params, store_entry *e);
 
 static store_entry *lookup_clip(http_server *s, const char *id)
 {
@@ -334,8 +337,9 @@ static enum MHD_Result unknown_clip(http_server *s, struct MHD_Connection *c, re
 }
 
 static enum MHD_Result h_clips(http_server *s, struct MHD_Connection *c, request *r,
-                               const char *method, char **params)
+                               const char *method, char **params, store_entry *no_clip)
 {
+    (void)no_clip;
     (void)method;
     (void)params;
     size_t count;
@@ -467,51 +471,38 @@ static enum MHD_Result delete_clip(http_server *s, struct MHD_Connection *c, req
 }
 
 static enum MHD_Result h_clip(http_server *s, struct MHD_Connection *c, request *r,
-                              const char *method, char **params)
+                              const char *method, char **params, store_entry *e)
 {
     if (strcmp(method, "PUT") == 0)
         return put_clip(s, c, r, params[0]);
     if (strcmp(method, "DELETE") == 0)
         return delete_clip(s, c, r, params[0]);
-    store_entry *e = lookup_clip(s, params[0]);
-    if (e == NULL)
-        return unknown_clip(s, c, r, params[0]);
     char etag[64];
     clip_etag(e, "info", etag);
-    enum MHD_Result out = not_modified(c, etag) ? send_empty(s, c, r, 304, etag)
-                                                : send_json_etag(s, c, r, api_info_new(e->clip, e->id), etag);
-    store_entry_release(e);
-    return out;
+    return not_modified(c, etag) ? send_empty(s, c, r, 304, etag)
+                                 : send_json_etag(s, c, r, api_info_new(e->clip, e->id), etag);
 }
 
 static enum MHD_Result h_frame(http_server *s, struct MHD_Connection *c, request *r,
-                               const char *method, char **params)
+                               const char *method, char **params, store_entry *e)
 {
     (void)method;
-    store_entry *e = lookup_clip(s, params[0]);
-    if (e == NULL)
-        return unknown_clip(s, c, r, params[0]);
     long long n;
-    if (parse_int_text(params[1], 0, INT_MAX, &n) || n >= e->clip->frame_count) {
-        enum MHD_Result out = send_error(s, c, r, 404, "not_found",
-                                         "no frame '%.32s' in clip '%s' (it has frames 0 to %d)",
-                                         params[1], e->id, e->clip->frame_count - 1);
-        store_entry_release(e);
-        return out;
-    }
+    if (parse_int_text(params[1], 0, INT_MAX, &n) || n >= e->clip->frame_count)
+        return send_error(s, c, r, 404, "not_found",
+                          "no frame '%.32s' in clip '%s' (it has frames 0 to %d)", params[1], e->id,
+                          e->clip->frame_count - 1);
     char etag[64];
     snprintf(etag, sizeof etag, "\"%lx-c%lu-f%lld\"", run_nonce, e->generation, n);
-    if (not_modified(c, etag)) {
-        store_entry_release(e);
+    if (not_modified(c, etag))
         return send_empty(s, c, r, 304, etag);
-    }
     size_t length;
     const char *text = store_frame_json(e, (int)n, &length);
-    if (text == NULL) {
-        store_entry_release(e);
+    if (text == NULL)
         return queue(s, c, r, 503, NULL, 0);
-    }
-    /* zero copy: the response holds the entry until it is sent */
+    /* zero copy: the response holds its own reference to the entry until
+     * it is sent */
+    store_entry_retain(e);
     struct MHD_Response *response =
         MHD_create_response_from_buffer_with_free_callback_cls(length, (void *)text, release_entry, e);
     if (response == NULL) {
@@ -543,12 +534,10 @@ static void put_f32(unsigned char *p, double v)
 }
 
 static enum MHD_Result h_frames(http_server *s, struct MHD_Connection *c, request *r,
-                                const char *method, char **params)
+                                const char *method, char **params, store_entry *e)
 {
+    (void)params; /* the clip id is resolved into e */
     (void)method;
-    store_entry *e = lookup_clip(s, params[0]);
-    if (e == NULL)
-        return unknown_clip(s, c, r, params[0]);
     const bvh_clip *clip = e->clip;
     long long from = 0, to = clip->frame_count, step = 1;
     const char *bad = NULL;
@@ -563,7 +552,6 @@ static enum MHD_Result h_frames(http_server *s, struct MHD_Connection *c, reques
         out = send_error(s, c, r, 400, "bad_argument",
                          "'%s' must be a whole number with 0 <= from <= to <= %d and step >= 1",
                          bad, clip->frame_count);
-        store_entry_release(e);
         return out;
     }
     long long count = to > from ? (to - from - 1) / step + 1 : 0;
@@ -573,7 +561,6 @@ static enum MHD_Result h_frames(http_server *s, struct MHD_Connection *c, reques
                          "the range holds %lld frames, over the limit of %d per request "
                          "(max_frames_per_request); ask for a smaller range or a larger step",
                          count, limit);
-        store_entry_release(e);
         return out;
     }
     size_t joints = (size_t)clip->joint_count;
@@ -583,7 +570,6 @@ static enum MHD_Result h_frames(http_server *s, struct MHD_Connection *c, reques
         size_t length = 32 + (size_t)count * joints * 3 * 4;
         unsigned char *data = malloc(length);
         if (data == NULL) {
-            store_entry_release(e);
             return queue(s, c, r, 503, NULL, 0);
         }
         memcpy(data, "BVHF", 4);
@@ -600,7 +586,6 @@ static enum MHD_Result h_frames(http_server *s, struct MHD_Connection *c, reques
             for (size_t i = 0; i < joints * 3; i++, p += 4)
                 put_f32(p, pos[i]);
         }
-        store_entry_release(e);
         return queue(s, c, r, 200, text_response((char *)data, length, "application/octet-stream"),
                      length);
     }
@@ -622,7 +607,6 @@ static enum MHD_Result h_frames(http_server *s, struct MHD_Connection *c, reques
     if (body == NULL) {
         free(texts);
         free(lengths);
-        store_entry_release(e);
         return queue(s, c, r, 503, NULL, 0);
     }
     size_t at = 0;
@@ -638,17 +622,14 @@ static enum MHD_Result h_frames(http_server *s, struct MHD_Connection *c, reques
     at += 2;
     free(texts);
     free(lengths);
-    store_entry_release(e);
     return queue(s, c, r, 200, text_response(body, at, "application/json"), at);
 }
 
 static enum MHD_Result h_pose(http_server *s, struct MHD_Connection *c, request *r,
-                              const char *method, char **params)
+                              const char *method, char **params, store_entry *e)
 {
+    (void)params; /* the clip id is resolved into e */
     (void)method;
-    store_entry *e = lookup_clip(s, params[0]);
-    if (e == NULL)
-        return unknown_clip(s, c, r, params[0]);
     const char *t_text = query(c, "t");
     double t;
     bool loop = false;
@@ -677,17 +658,14 @@ static enum MHD_Result h_pose(http_server *s, struct MHD_Connection *c, request 
             out = send_json(s, c, r, 200, frame, s->context.cfg->json_precision);
         }
     }
-    store_entry_release(e);
     return out;
 }
 
 static enum MHD_Result h_rest(http_server *s, struct MHD_Connection *c, request *r,
-                              const char *method, char **params)
+                              const char *method, char **params, store_entry *e)
 {
+    (void)params; /* the clip id is resolved into e */
     (void)method;
-    store_entry *e = lookup_clip(s, params[0]);
-    if (e == NULL)
-        return unknown_clip(s, c, r, params[0]);
     char etag[64];
     clip_etag(e, "rest", etag);
     enum MHD_Result out =
@@ -696,24 +674,20 @@ static enum MHD_Result h_rest(http_server *s, struct MHD_Connection *c, request 
             : send_json_etag(s, c, r,
                              api_frame_new(e->clip, -1, 0.0, e->rest_positions, e->rest_orientations),
                              etag);
-    store_entry_release(e);
     return out;
 }
 
 static enum MHD_Result h_bvh(http_server *s, struct MHD_Connection *c, request *r,
-                             const char *method, char **params)
+                             const char *method, char **params, store_entry *e)
 {
+    (void)params; /* the clip id is resolved into e */
     (void)method;
-    store_entry *e = lookup_clip(s, params[0]);
-    if (e == NULL)
-        return unknown_clip(s, c, r, params[0]);
     char *text;
     size_t length;
     bvhd_error err = {0};
     int rc = bvh_write(e->clip, &text, &length, &err);
     char disposition[200];
     snprintf(disposition, sizeof disposition, "attachment; filename=\"%s.bvh\"", e->id);
-    store_entry_release(e);
     if (rc)
         return send_code(s, c, r, &err);
     struct MHD_Response *response = text_response(text, length, "text/plain; charset=utf-8");
@@ -742,8 +716,9 @@ static int json_point(json_t *value, double out[3])
 enum { IK_MAX_LIMITS = 64 };
 
 static enum MHD_Result h_ik(http_server *s, struct MHD_Connection *c, request *r,
-                            const char *method, char **params)
+                            const char *method, char **params, store_entry *no_clip)
 {
+    (void)no_clip;
     (void)method;
     (void)params;
     const char *type = MHD_lookup_connection_value(c, MHD_HEADER_KIND, "Content-Type");
@@ -937,8 +912,9 @@ done:
 /* ---- health, metrics, stream info ----------------------------------- */
 
 static enum MHD_Result h_healthz(http_server *s, struct MHD_Connection *c, request *r,
-                                 const char *method, char **params)
+                                 const char *method, char **params, store_entry *no_clip)
 {
+    (void)no_clip;
     (void)method;
     (void)params;
     return send_json(s, c, r, 200,
@@ -948,8 +924,9 @@ static enum MHD_Result h_healthz(http_server *s, struct MHD_Connection *c, reque
 }
 
 static enum MHD_Result h_metrics(http_server *s, struct MHD_Connection *c, request *r,
-                                 const char *method, char **params)
+                                 const char *method, char **params, store_entry *no_clip)
 {
+    (void)no_clip;
     (void)method;
     (void)params;
     char *text = metrics_render(s->context.stats);
@@ -973,8 +950,9 @@ static enum MHD_Result h_metrics(http_server *s, struct MHD_Connection *c, reque
 }
 
 static enum MHD_Result h_stream_info(http_server *s, struct MHD_Connection *c, request *r,
-                                     const char *method, char **params)
+                                     const char *method, char **params, store_entry *no_clip)
 {
+    (void)no_clip;
     (void)method;
     (void)params;
     if (s->context.ws_port <= 0)
@@ -1024,18 +1002,19 @@ static const struct {
     const char *allow;
     metrics_route route;
     handler run;
+    bool names_clip;     /* GET: the first capture is a clip id the handler reads */
 } routes[] = {
-    {"/clips", M_GET, "GET, HEAD", ROUTE_CLIPS, h_clips},
-    {"/clips/*", M_GET | M_PUT | M_DELETE, "GET, HEAD, PUT, DELETE", ROUTE_CLIP, h_clip},
-    {"/clips/*/frames", M_GET, "GET, HEAD", ROUTE_FRAMES, h_frames},
-    {"/clips/*/frames/*", M_GET, "GET, HEAD", ROUTE_FRAME, h_frame},
-    {"/clips/*/pose", M_GET, "GET, HEAD", ROUTE_POSE, h_pose},
-    {"/clips/*/rest", M_GET, "GET, HEAD", ROUTE_REST, h_rest},
-    {"/clips/*/bvh", M_GET, "GET, HEAD", ROUTE_BVH, h_bvh},
-    {"/ik", M_POST, "POST", ROUTE_IK, h_ik},
-    {"/healthz", M_GET, "GET, HEAD", ROUTE_HEALTHZ, h_healthz},
-    {"/metrics", M_GET, "GET, HEAD", ROUTE_METRICS, h_metrics},
-    {"/stream-info", M_GET, "GET, HEAD", ROUTE_STREAM_INFO, h_stream_info},
+    {"/clips", M_GET, "GET, HEAD", ROUTE_CLIPS, h_clips, false},
+    {"/clips/*", M_GET | M_PUT | M_DELETE, "GET, HEAD, PUT, DELETE", ROUTE_CLIP, h_clip, true},
+    {"/clips/*/frames", M_GET, "GET, HEAD", ROUTE_FRAMES, h_frames, true},
+    {"/clips/*/frames/*", M_GET, "GET, HEAD", ROUTE_FRAME, h_frame, true},
+    {"/clips/*/pose", M_GET, "GET, HEAD", ROUTE_POSE, h_pose, true},
+    {"/clips/*/rest", M_GET, "GET, HEAD", ROUTE_REST, h_rest, true},
+    {"/clips/*/bvh", M_GET, "GET, HEAD", ROUTE_BVH, h_bvh, true},
+    {"/ik", M_POST, "POST", ROUTE_IK, h_ik, false},
+    {"/healthz", M_GET, "GET, HEAD", ROUTE_HEALTHZ, h_healthz, false},
+    {"/metrics", M_GET, "GET, HEAD", ROUTE_METRICS, h_metrics, false},
+    {"/stream-info", M_GET, "GET, HEAD", ROUTE_STREAM_INFO, h_stream_info, false},
 };
 
 enum { MAX_SEGMENTS = 8, MAX_PARAMS = 2 };
@@ -1234,7 +1213,15 @@ static enum MHD_Result on_request(void *cls, struct MHD_Connection *c, const cha
             MHD_add_response_header(response, "Allow", routes[route].allow);
         return queue(s, c, r, 405, response, length);
     }
-    return routes[route].run(s, c, r, method, params);
+    store_entry *e = NULL;
+    if (routes[route].names_clip && bit == M_GET) {
+        e = lookup_clip(s, params[0]);
+        if (e == NULL)
+            return unknown_clip(s, c, r, params[0]);
+    }
+    enum MHD_Result out = routes[route].run(s, c, r, method, params, e);
+    store_entry_release(e);
+    return out;
 }
 
 /* ======================================================================
