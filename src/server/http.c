@@ -30,6 +30,7 @@
 #include <unistd.h>
 
 #include "api/encode.h"
+#include "api/ik_options.h"
 #include "api/ik_run.h"
 #include "core/fk.h"
 #include "core/number.h"
@@ -698,20 +699,6 @@ static enum MHD_Result h_bvh(http_server *s, struct MHD_Connection *c, request *
 
 /* ---- POST /ik --------------------------------------------------------- */
 
-static int json_point(json_t *value, double out[3])
-{
-    if (!json_is_array(value) || json_array_size(value) != 3)
-        return -1;
-    for (int i = 0; i < 3; i++) {
-        json_t *v = json_array_get(value, (size_t)i);
-        if (!json_is_number(v))
-            return -1;
-        out[i] = json_number_value(v);
-        if (!isfinite(out[i]))
-            return -1;
-    }
-    return 0;
-}
 
 enum { IK_MAX_LIMITS = 64 };
 
@@ -825,42 +812,11 @@ static enum MHD_Result h_ik(http_server *s, struct MHD_Connection *c, request *r
         FAIL("'start' and 'end' must be joint names");
     req.start = json_string_value(start);
     req.end = json_string_value(end);
-    if (json_point(json_object_get(body, "target"), req.target))
+    if (api_json_point(json_object_get(body, "target"), req.target))
         FAIL("'target' must be [x, y, z] of finite numbers");
-    json_t *solver = json_object_get(body, "solver");
-    if (solver) {
-        int id = json_is_string(solver) ? ik_solver_parse(json_string_value(solver)) : -1;
-        if (id < 0)
-            FAIL("'solver' must be one of ccd, fabrik, dls, two_bone");
-        req.options.solver = (ik_solver)id;
-    }
-    json_t *iterations = json_object_get(body, "iterations");
-    if (iterations) {
-        if (!json_is_integer(iterations) || json_integer_value(iterations) < 1 ||
-            json_integer_value(iterations) > IK_MAX_ITERATIONS)
-            FAIL("'iterations' must be an integer from 1 to %d", IK_MAX_ITERATIONS);
-        req.options.max_iterations = (int)json_integer_value(iterations);
-    }
-    json_t *tolerance = json_object_get(body, "tolerance");
-    if (tolerance) {
-        if (!json_is_number(tolerance) || !(json_number_value(tolerance) > 0) ||
-            !isfinite(json_number_value(tolerance)))
-            FAIL("'tolerance' must be a positive number (clip units)");
-        req.options.tolerance = json_number_value(tolerance);
-    }
-    json_t *damping = json_object_get(body, "damping");
-    if (damping) {
-        if (!json_is_number(damping) || !(json_number_value(damping) > 0) ||
-            !isfinite(json_number_value(damping)))
-            FAIL("'damping' must be a positive number");
-        req.options.damping = json_number_value(damping);
-    }
-    json_t *pole = json_object_get(body, "pole");
-    if (pole) {
-        if (json_point(pole, req.options.pole))
-            FAIL("'pole' must be [x, y, z] of finite numbers");
-        req.options.has_pole = true;
-    }
+    char problem[160];
+    if (api_ik_options_read(body, &req.options, problem, sizeof problem))
+        FAIL("%s", problem);
     json_t *limit_list = json_object_get(body, "limits");
     if (limit_list) {
         if (!json_is_array(limit_list) || json_array_size(limit_list) > IK_MAX_LIMITS)
@@ -882,7 +838,7 @@ static enum MHD_Result h_ik(http_server *s, struct MHD_Connection *c, request *r
             }
             json_t *lo = json_object_get(item, "euler_min"), *hi = json_object_get(item, "euler_max");
             if (lo || hi) {
-                if (json_point(lo, l->euler_min_deg) || json_point(hi, l->euler_max_deg))
+                if (api_json_point(lo, l->euler_min_deg) || api_json_point(hi, l->euler_max_deg))
                     FAIL("'limits'[%zu] needs both euler_min and euler_max as [a, b, c] degrees", i);
                 l->has_euler_range = true;
             }

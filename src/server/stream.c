@@ -22,6 +22,7 @@
 #include <time.h>
 
 #include "api/encode.h"
+#include "api/ik_options.h"
 #include "api/version.h"
 #include "core/fk.h"
 #include "core/ik.h"
@@ -619,44 +620,19 @@ static void on_ik(session *ss, json_t *m)
         send_error(ss, "bad_argument", "subscribe to a clip before sending ik");
         return;
     }
-    json_t *start = json_object_get(m, "start"), *end = json_object_get(m, "end"),
-           *target = json_object_get(m, "target"), *solver = json_object_get(m, "solver");
+    json_t *start = json_object_get(m, "start"), *end = json_object_get(m, "end");
     double point[3];
-    bool target_ok = json_is_array(target) && json_array_size(target) == 3;
-    for (int i = 0; target_ok && i < 3; i++) {
-        json_t *v = json_array_get(target, (size_t)i);
-        target_ok = json_is_number(v) && isfinite(json_number_value(v));
-        if (target_ok)
-            point[i] = json_number_value(v);
-    }
-    if (!json_is_string(start) || !json_is_string(end) || !target_ok) {
+    if (!json_is_string(start) || !json_is_string(end) ||
+        api_json_point(json_object_get(m, "target"), point)) {
         send_error(ss, "bad_argument", "ik needs \"start\", \"end\" (joint names) and \"target\": [x, y, z]");
         return;
     }
     ik_options options = {0};
-    if (solver) {
-        int id = json_is_string(solver) ? ik_solver_parse(json_string_value(solver)) : -1;
-        if (id < 0) {
-            send_error(ss, "bad_argument", "\"solver\" must be ccd, fabrik, dls or two_bone");
-            return;
-        }
-        options.solver = (ik_solver)id;
-    }
-    json_t *iterations = json_object_get(m, "iterations");
-    if (iterations) {
-        if (!json_is_integer(iterations) || json_integer_value(iterations) < 1 ||
-            json_integer_value(iterations) > IK_MAX_ITERATIONS) {
-            send_error(ss, "bad_argument", "\"iterations\" must be 1 .. %d", IK_MAX_ITERATIONS);
-            return;
-        }
-        options.max_iterations = (int)json_integer_value(iterations);
-    }
-    double tolerance = 0.0;
-    if (!number_field(m, "tolerance", &tolerance) || tolerance < 0) {
-        send_error(ss, "bad_argument", "\"tolerance\" must be a positive number");
+    char problem[160];
+    if (api_ik_options_read(m, &options, problem, sizeof problem)) {
+        send_error(ss, "bad_argument", "%s", problem);
         return;
     }
-    options.tolerance = tolerance;
     bool same_chain = ss->chain && strcmp(ss->ik_start, json_string_value(start)) == 0 &&
                       strcmp(ss->ik_end, json_string_value(end)) == 0;
     snprintf(ss->ik_start, sizeof ss->ik_start, "%s", json_string_value(start));
