@@ -574,7 +574,6 @@ static int parse_motion(parser *ps)
         return fail(ps, BVHD_E_NOMEM, frames_line, "%s", "out of memory");
     size_t count = 0;
     size_t max_values = (limit / per_frame) * channels;
-    int last_row_line = frames_line;
     const char *p = ps->cur.p, *end = ps->cur.end;
     int line = ps->cur.line;
     for (;;) {
@@ -616,8 +615,6 @@ static int parse_motion(parser *ps)
             capacity = grown_capacity;
         }
         values[count++] = v;
-        if (count % channels == 0)
-            last_row_line = line;
         p = after;
     }
     ps->cur.p = p;
@@ -636,7 +633,6 @@ static int parse_motion(parser *ps)
     if ((long long)rows != declared)
         bvh_clip_add_warning(clip, "line %d: Frames: declares %lld frames, %zu complete frames loaded",
                              frames_line, declared, rows);
-    (void)last_row_line;
     return 0;
 }
 

@@ -118,6 +118,5 @@ int ik_solve_two_bone(ik_chain *chain, const ik_options *options, const double t
     }
     ik_limit_all(chain);
     ik_record(chain, target, 0, tolerance, result);
-    (void)z2;
     return 0;
 }
