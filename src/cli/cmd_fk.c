@@ -8,6 +8,7 @@
 #include <string.h>
 
 #include "api/encode.h"
+#include "api/le_bytes.h"
 #include "cli/cli.h"
 #include "core/fk.h"
 #include "core/sample.h"
@@ -63,10 +64,8 @@ static int parse_range(const char *text, int *first, int *end, int *step)
 static void write_f32(FILE *out, const double *positions, size_t count)
 {
     for (size_t i = 0; i < count; i++) {
-        float f = (float)positions[i];
-        uint32_t bits;
-        memcpy(&bits, &f, sizeof bits);
-        unsigned char bytes[4] = {bits & 0xff, (bits >> 8) & 0xff, (bits >> 16) & 0xff, bits >> 24};
+        unsigned char bytes[4];
+        le_put_f32(bytes, positions[i]);
         fwrite(bytes, 1, 4, out);
     }
 }

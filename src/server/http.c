@@ -32,6 +32,7 @@
 #include "api/encode.h"
 #include "api/ik_options.h"
 #include "api/ik_run.h"
+#include "api/le_bytes.h"
 #include "core/fk.h"
 #include "core/number.h"
 #include "core/sample.h"
@@ -521,18 +522,7 @@ static bool wants_binary(struct MHD_Connection *c)
     return accept && strstr(accept, "application/octet-stream") != NULL;
 }
 
-static void put_u32(unsigned char *p, uint32_t v)
-{
-    p[0] = v & 0xff; p[1] = (v >> 8) & 0xff; p[2] = (v >> 16) & 0xff; p[3] = v >> 24;
-}
 
-static void put_f32(unsigned char *p, double v)
-{
-    float f = (float)v;
-    uint32_t bits;
-    memcpy(&bits, &f, sizeof bits);
-    put_u32(p, bits);
-}
 
 static enum MHD_Result h_frames(http_server *s, struct MHD_Connection *c, request *r,
                                 const char *method, char **params, store_entry *e)
@@ -574,18 +564,18 @@ static enum MHD_Result h_frames(http_server *s, struct MHD_Connection *c, reques
             return queue(s, c, r, 503, NULL, 0);
         }
         memcpy(data, "BVHF", 4);
-        put_u32(data + 4, 1);
-        put_u32(data + 8, (uint32_t)count);
-        put_u32(data + 12, (uint32_t)joints);
-        put_u32(data + 16, (uint32_t)from);
-        put_u32(data + 20, (uint32_t)step);
-        put_f32(data + 24, clip->frame_time_s);
-        put_u32(data + 28, 0);
+        le_put_u32(data + 4, 1);
+        le_put_u32(data + 8, (uint32_t)count);
+        le_put_u32(data + 12, (uint32_t)joints);
+        le_put_u32(data + 16, (uint32_t)from);
+        le_put_u32(data + 20, (uint32_t)step);
+        le_put_f32(data + 24, clip->frame_time_s);
+        le_put_u32(data + 28, 0);
         unsigned char *p = data + 32;
         for (long long k = 0; k < count; k++) {
             const double *pos = e->positions + (size_t)(from + k * step) * joints * 3;
             for (size_t i = 0; i < joints * 3; i++, p += 4)
-                put_f32(p, pos[i]);
+                le_put_f32(p, pos[i]);
         }
         return queue(s, c, r, 200, text_response((char *)data, length, "application/octet-stream"),
                      length);

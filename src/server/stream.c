@@ -23,6 +23,7 @@
 
 #include "api/encode.h"
 #include "api/ik_options.h"
+#include "api/le_bytes.h"
 #include "api/version.h"
 #include "core/fk.h"
 #include "core/ik.h"
@@ -248,25 +249,6 @@ static double playback_time(const session *ss, double now)
     return ss->anchor_t + (now - ss->anchor_mono) * ss->speed;
 }
 
-/* Little-endian helpers for binary frames. */
-static void put_u32(unsigned char *p, uint32_t v)
-{
-    p[0] = v & 0xff; p[1] = (v >> 8) & 0xff; p[2] = (v >> 16) & 0xff; p[3] = v >> 24;
-}
-static void put_f32(unsigned char *p, double v)
-{
-    float f = (float)v;
-    uint32_t bits;
-    memcpy(&bits, &f, sizeof bits);
-    put_u32(p, bits);
-}
-static void put_f64(unsigned char *p, double v)
-{
-    uint64_t bits;
-    memcpy(&bits, &v, sizeof bits);
-    put_u32(p, (uint32_t)bits);
-    put_u32(p + 4, (uint32_t)(bits >> 32));
-}
 
 /* Build and queue the frame at clip time t (live_frame >= 0: that exact
  * frame of the live channel). */
@@ -373,16 +355,16 @@ static void emit_frame(session *ss, double t, long long live_frame)
         if (data == NULL)
             return;
         memcpy(data, "BVHS", 4);
-        put_u32(data + 4, 1);
-        put_u32(data + 8, (uint32_t)frame);
-        put_u32(data + 12, (uint32_t)joints);
-        put_f64(data + 16, t);
+        le_put_u32(data + 4, 1);
+        le_put_u32(data + 8, (uint32_t)frame);
+        le_put_u32(data + 12, (uint32_t)joints);
+        le_put_f64(data + 16, t);
         unsigned flags = (with_ik ? 1u : 0u) | (with_ik && result.reached ? 2u : 0u);
         unsigned iterations = with_ik ? (unsigned)result.iterations : 0u;
-        put_u32(data + 24, flags | (iterations > 0xffff ? 0xffffu : iterations) << 16);
-        put_f32(data + 28, with_ik ? result.error : 0.0);
+        le_put_u32(data + 24, flags | (iterations > 0xffff ? 0xffffu : iterations) << 16);
+        le_put_f32(data + 28, with_ik ? result.error : 0.0);
         for (size_t i = 0; i < joints * 3; i++)
-            put_f32(data + 32 + 4 * i, out_pos[i]);
+            le_put_f32(data + 32 + 4 * i, out_pos[i]);
         set_pending(ss, data, length, true);
         free(data);
         return;
