@@ -15,42 +15,14 @@
 
 #include "api/encode.h"
 #include "core/number.h"
-#include "server/atomic_file.h"
+#include "server/files.h"
 
 int cli_read_file(const char *path, char **data_out, size_t *length_out)
 {
-    *data_out = NULL;
-    FILE *file = fopen(path, "rb");
-    if (file == NULL) {
+    if (files_read_all(path, data_out, length_out)) {
         fprintf(stderr, "%s: %s\n", path, strerror(errno));
         return -1;
     }
-    size_t capacity = 1 << 16, length = 0;
-    char *data = malloc(capacity);
-    while (data) {
-        size_t got = fread(data + length, 1, capacity - length - 1, file);
-        length += got;
-        if (length + 1 < capacity)
-            break;
-        char *grown = capacity < SIZE_MAX / 2 ? realloc(data, capacity * 2) : NULL;
-        if (grown == NULL) {
-            free(data);
-            data = NULL;
-            break;
-        }
-        data = grown;
-        capacity *= 2;
-    }
-    int failed = data == NULL || ferror(file);
-    fclose(file);
-    if (failed) {
-        fprintf(stderr, "%s: %s\n", path, data ? "read error" : "out of memory");
-        free(data);
-        return -1;
-    }
-    data[length] = '\0';
-    *data_out = data;
-    *length_out = length;
     return 0;
 }
 
@@ -133,7 +105,7 @@ int cli_usage_error(const char *subcommand, const char *format, ...)
 
 int cli_write_file(const char *path, const char *data, size_t length)
 {
-    if (atomic_file_write(path, data, length)) {
+    if (files_write_atomic(path, data, length)) {
         fprintf(stderr, "%s: %s\n", path, strerror(errno));
         return -1;
     }

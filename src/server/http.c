@@ -36,7 +36,7 @@
 #include "core/fk.h"
 #include "core/number.h"
 #include "core/sample.h"
-#include "server/atomic_file.h"
+#include "server/files.h"
 #include "server/static_files.h"
 
 struct http_server {
@@ -425,7 +425,7 @@ static enum MHD_Result put_clip(http_server *s, struct MHD_Connection *c, reques
     char path[PATH_MAX];
     snprintf(path, sizeof path, "%s/%s.bvh", cfg->clips_dir, id);
     pthread_mutex_lock(&s->upload_lock);
-    int written = atomic_file_write(path, r->body ? r->body : "", r->body_length);
+    int written = files_write_atomic(path, r->body ? r->body : "", r->body_length);
     int saved_errno = errno;
     store_entry *entry = written == 0 ? store_entry_new(id, clip, cfg->json_precision) : NULL;
     if (entry) {

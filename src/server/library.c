@@ -9,6 +9,8 @@
 #include <sys/stat.h>
 #include <time.h>
 
+#include "server/files.h"
+
 static double now_ms(void)
 {
     struct timespec ts;
@@ -21,31 +23,18 @@ static int compare_names(const void *a, const void *b)
     return strcmp(*(char *const *)a, *(char *const *)b);
 }
 
-/* Read a file into a new buffer; 0 or -1 (errno set). */
+/* A regular file's whole text (never a pipe or device that could block
+ * the start); 0 or -1 (errno set). */
 static int read_file(const char *path, char **data_out, size_t *length_out)
 {
-    FILE *file = fopen(path, "rb");
-    if (file == NULL)
-        return -1;
     struct stat st;
-    if (fstat(fileno(file), &st) || !S_ISREG(st.st_mode)) {
-        fclose(file);
+    if (stat(path, &st))
+        return -1;
+    if (!S_ISREG(st.st_mode)) {
         errno = EINVAL;
         return -1;
     }
-    size_t length = (size_t)st.st_size;
-    char *data = malloc(length + 1);
-    size_t got = data ? fread(data, 1, length, file) : 0;
-    fclose(file);
-    if (data == NULL || got != length) {
-        free(data);
-        errno = data ? EIO : ENOMEM;
-        return -1;
-    }
-    data[length] = '\0';
-    *data_out = data;
-    *length_out = length;
-    return 0;
+    return files_read_all(path, data_out, length_out);
 }
 
 int library_load(store *clips, const config *cfg)

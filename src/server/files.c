@@ -1,16 +1,18 @@
-/* atomic_file.c - temporary file, fsync, rename, fsync of the directory. */
-#include "server/atomic_file.h"
+/* files.c - whole-file reads; atomic replacement (temporary file, fsync,
+ * rename, fsync of the directory). */
+#include "server/files.h"
 
 #include <errno.h>
 #include <fcntl.h>
 #include <limits.h>
+#include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
-int atomic_file_write(const char *path, const char *data, size_t length)
+int files_write_atomic(const char *path, const char *data, size_t length)
 {
     const char *slash = strrchr(path, '/');
     size_t dir_length = slash ? (size_t)(slash - path) : 0;
@@ -61,5 +63,54 @@ int atomic_file_write(const char *path, const char *data, size_t length)
         fsync(dir_fd);
         close(dir_fd);
     }
+    return 0;
+}
+
+int files_read_all(const char *path, char **data_out, size_t *length_out)
+{
+    *data_out = NULL;
+    FILE *file = fopen(path, "rb");
+    if (file == NULL)
+        return -1;
+    struct stat st;
+    if (fstat(fileno(file), &st) == 0 && S_ISDIR(st.st_mode)) {
+        fclose(file);
+        errno = EISDIR;
+        return -1;
+    }
+    /* a regular file's size is a first guess; pipes and growing files
+     * are read to their end all the same */
+    size_t capacity = S_ISREG(st.st_mode) ? (size_t)st.st_size + 2 : 1 << 16;
+    size_t length = 0;
+    char *data = malloc(capacity);
+    int saved = data ? 0 : ENOMEM;
+    while (data) {
+        size_t got = fread(data + length, 1, capacity - length - 1, file);
+        length += got;
+        if (length + 1 < capacity)
+            break;
+        char *grown = capacity < SIZE_MAX / 2 ? realloc(data, capacity * 2) : NULL;
+        if (grown == NULL) {
+            free(data);
+            data = NULL;
+            saved = ENOMEM;
+            break;
+        }
+        data = grown;
+        capacity *= 2;
+    }
+    if (data && ferror(file)) {
+        free(data);
+        data = NULL;
+        saved = EIO;
+    }
+    fclose(file);
+    if (data == NULL) {
+        errno = saved;
+        return -1;
+    }
+    data[length] = '\0';
+    *data_out = data;
+    *length_out = length;
     return 0;
 }
