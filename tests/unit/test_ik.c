@@ -805,7 +805,10 @@ enum { SUCCESS_CHAIN_COUNT = sizeof SUCCESS_CHAINS / sizeof SUCCESS_CHAINS[0] };
  *   CMU LeftShoulder..LeftFingerBase    89.0 / 98.8 / 95.3 / 99.4 %
  *   CMU LowerBack..LFingers_end         98.6 / 99.8 / 99.0 / 99.7 %
  * For these the test asserts the floor below, and that 99% are reached
- * within CONVERGED_ITERATIONS (the misses converge, they do not stall). */
+ * within CONVERGED_ITERATIONS (the misses converge, they do not stall).
+ * test_ccd_is_textbook_ccd shows that an independent textbook CCD on the
+ * chain's points misses exactly the same targets, and that on two-pivot
+ * chains the misses converge at exactly that cos^2 rate. */
 enum { CONVERGED_ITERATIONS = 1000 };
 
 typedef struct {
@@ -946,6 +949,143 @@ static void test_two_bone_reaches_fk_targets(void **state)
 {
     (void)state;
     run_success_rates(IK_TWO_BONE, UINT64_C(0x082efa98ec4e6c89));
+}
+
+/* ======================================================================
+ * CCD against an independent textbook CCD, and its rate of convergence
+ * ====================================================================== */
+
+/* Turn point x about `pivot` by `angle` radians about the unit `axis`
+ * (Rodrigues' formula). */
+static void rotate_about(double x[3], const double pivot[3], const double axis[3], double angle)
+{
+    double v[3], kxv[3];
+    vec3_sub(v, x, pivot);
+    vec3_cross(kxv, axis, v);
+    double kv = vec3_dot(axis, v), c = cos(angle), s = sin(angle);
+    for (int k = 0; k < 3; k++)
+        x[k] = pivot[k] + v[k] * c + kxv[k] * s + axis[k] * kv * (1.0 - c);
+}
+
+/* Textbook CCD on points alone: p[0..n-1] are the pivots, p[n] the end.
+ * Each sweep turns everything past pivot i rigidly about it, end to base,
+ * by the smallest rotation taking pivot->end onto pivot->target. Writes
+ * the end's distance to the target after each sweep into trace. */
+static void reference_ccd(double (*p)[3], int n, const double target[3], int sweeps,
+                          double *trace)
+{
+    for (int s = 0; s < sweeps; s++) {
+        for (int i = n - 1; i >= 0; i--) {
+            double u[3], v[3], axis[3];
+            vec3_sub(u, p[n], p[i]);
+            vec3_sub(v, target, p[i]);
+            double lu = vec3_length(u), lv = vec3_length(v);
+            if (lu < 1e-12 || lv < 1e-12)
+                continue;
+            vec3_cross(axis, u, v);
+            double sine = vec3_length(axis), cosine = vec3_dot(u, v);
+            if (sine <= 1e-15 * lu * lv) {
+                if (cosine > 0.0)
+                    continue;
+                /* opposite: any axis perpendicular to u */
+                double other[3] = {1.0, 0.0, 0.0};
+                if (fabs(u[0]) > 0.9 * lu)
+                    other[0] = 0.0, other[1] = 1.0;
+                vec3_cross(axis, u, other);
+                sine = vec3_length(axis);
+            }
+            vec3_scale(axis, axis, 1.0 / sine);
+            double angle = atan2(sine, cosine);
+            for (int k = i + 1; k <= n; k++)
+                rotate_about(p[k], p[i], axis, angle);
+        }
+        trace[s] = vec3_distance(p[n], target);
+    }
+}
+
+/* Our CCD, through the skeleton, bodies and quaternions, gives the same
+ * error after every iteration as reference_ccd on the chain's points, so
+ * the misses that test_ccd_reaches_fk_targets allows are textbook CCD's,
+ * not ours. On chains with two pivots the misses converge at the rate the
+ * algorithm has there: each sweep multiplies the error by cos^2(psi), psi
+ * the angle between the last link and the base->target ray. */
+static void test_ccd_is_textbook_ccd(void **state)
+{
+    (void)state;
+    enum { TARGETS = 500 };
+    uint64_t rng = UINT64_C(0x452821e638d01377);
+    int cells = 0;
+    for (int c = 0; c < SUCCESS_CHAIN_COUNT; c++) {
+        fixture f;
+        if (!fixture_open_spec(&f, SUCCESS_CHAINS[c]))
+            skip();
+        int n = f.point_count - 1;
+        double (*p)[3] = calloc((size_t)f.point_count, sizeof *p);
+        double *reference = alloc_doubles(SUCCESS_ITERATIONS);
+        assert_non_null(p);
+        for (int d = 0; d < DISTRIBUTION_COUNT; d++) {
+            const target_distribution *dist = &DISTRIBUTIONS[d];
+            int ours_reached = 0, reference_reached = 0, misses = 0;
+            double worst_trace = 0.0, worst_rate = 0.0;
+            for (int trial = 0; trial < TARGETS; trial++) {
+                if (dist->from_frame)
+                    fixture_set_random_frame(&f, &rng);
+                else
+                    fixture_set_rest(&f);
+                double target[3];
+                fixture_fk_target(&f, &rng, dist->range_deg, target);
+                ik_options options = {.solver = IK_CCD, .max_iterations = SUCCESS_ITERATIONS};
+                ik_result result;
+                bool reached = fixture_solve(&f, &options, target, &result);
+                ours_reached += reached;
+                for (int k = 0; k < f.point_count; k++)
+                    vec3_copy(p[k], f.in_pos + 3 * f.points[k]);
+                reference_ccd(p, n, target, SUCCESS_ITERATIONS, reference);
+                int reference_iterations = SUCCESS_ITERATIONS;
+                for (int k = 0; k < SUCCESS_ITERATIONS; k++)
+                    if (reference[k] <= result.tolerance) {
+                        reference_iterations = k + 1;
+                        reference_reached++;
+                        break;
+                    }
+                for (int k = 0; k < result.iterations; k++)
+                    worst_trace = fmax(worst_trace, fabs(f.trace[k] - reference[k]) / f.length);
+                if (reference_iterations < SUCCESS_ITERATIONS)
+                    continue;
+                misses++;
+                if (n != 2)
+                    continue;
+                double last[3], ray[3];
+                vec3_sub(last, p[2], p[1]);
+                vec3_sub(ray, target, p[0]);
+                double cos_psi = vec3_dot(last, ray) / (vec3_length(last) * vec3_length(ray));
+                double rate = reference[SUCCESS_ITERATIONS - 1] / reference[SUCCESS_ITERATIONS - 2];
+                worst_rate = fmax(worst_rate, fabs(rate - cos_psi * cos_psi));
+            }
+            char rate_note[64] = "";
+            if (n == 2 && misses > 0)
+                snprintf(rate_note, sizeof rate_note, ", converging within %.2g of cos^2 psi",
+                         worst_rate);
+            print_message("ccd vs textbook %-60s %-22s reached %d / %d of %d, trace differs by "
+                          "<= %.2g x length; %d misses%s\n",
+                          f.label, dist->label, ours_reached, reference_reached, TARGETS,
+                          worst_trace, misses, rate_note);
+            cells++;
+            if (worst_trace > 1e-9)
+                fail_msg("%s, %s: ccd's trace is %g x length from textbook CCD's", f.label,
+                         dist->label, worst_trace);
+            if (ours_reached != reference_reached)
+                fail_msg("%s, %s: ccd reached %d targets, textbook CCD %d", f.label,
+                         dist->label, ours_reached, reference_reached);
+            if (worst_rate > 1e-3)
+                fail_msg("%s, %s: a miss converges at a rate %g from cos^2 psi", f.label,
+                         dist->label, worst_rate);
+        }
+        free(reference);
+        free(p);
+        fixture_close(&f);
+    }
+    assert_true(cells > 0);
 }
 
 /* ======================================================================
@@ -1600,6 +1740,7 @@ int main(void)
         cmocka_unit_test(test_chain_argument_errors),
         cmocka_unit_test(test_solve_argument_errors),
         cmocka_unit_test(test_ccd_reaches_fk_targets),
+        cmocka_unit_test(test_ccd_is_textbook_ccd),
         cmocka_unit_test(test_fabrik_reaches_fk_targets),
         cmocka_unit_test(test_dls_reaches_fk_targets),
         cmocka_unit_test(test_two_bone_reaches_fk_targets),
