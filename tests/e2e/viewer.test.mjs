@@ -343,6 +343,34 @@ describe('browser viewer', { skip, timeout: 120000 }, () => {
     assert.ok(classifyPixels(image, GRID_LINE, BACKGROUND).figure > 1500);
   });
 
+  test('the iterations field sets the live solve\'s budget', async () => {
+    const setIterations = async (value) => {
+      await page.fill('#ik-max-iterations', value);
+      await page.press('#ik-max-iterations', 'Enter');
+      await page.mouse.click(1190, 700); // blur: the field shows the state again
+    };
+    await setIterations('1');
+    // the stream's solve (readout) and POST /ik's (trace) both stop after one
+    await waitFor(() => {
+      const ik = window.bvhd.state.ik;
+      return ik.maxIterations === 1 && ik.iterations === 1 && ik.trace.length === 1;
+    });
+    const one = await state(() => ({ ik: window.bvhd.state.ik,
+      readout: document.getElementById('ik-iterations').textContent }));
+    assert.equal(one.readout, '1');
+    assert.equal(one.ik.reached, false, 'one CCD sweep does not reach the dragged target');
+    assert.ok(one.ik.distance > one.ik.tolerance, `end → target ${one.ik.distance} after one iteration`);
+    // out of range: refused, the field shows the budget in force
+    await setIterations('0');
+    assert.equal(await state(() => window.bvhd.state.ik.maxIterations), 1);
+    await waitFor(() => document.getElementById('ik-max-iterations').value === '1');
+    await setIterations('20');
+    await waitFor(() => {
+      const ik = window.bvhd.state.ik;
+      return ik.maxIterations === 20 && ik.reached === true && ik.trace.length > 1 && ik.distance < ik.tolerance;
+    });
+  });
+
   test('the comparison button fills a table of 12 runs', async () => {
     await page.click('#ik-compare');
     await waitFor(() => document.querySelectorAll('#ik-table tbody tr').length === 12 &&

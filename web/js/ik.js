@@ -12,6 +12,8 @@ import { rayPlane, raySphere, vec3 } from './math.js';
 export const SOLVERS = ['ccd', 'fabrik', 'dls', 'two_bone'];
 export const COMPARE_SOLVERS = ['ccd', 'fabrik', 'dls'];
 export const COMPARE_ITERATIONS = [5, 10, 20, 50];
+export const DEFAULT_ITERATIONS = 20;  // the server's default max_iterations
+export const MAX_ITERATIONS = 10000;   // the most the server accepts
 const STREAM_INTERVAL_MS = 1000 / 30; // ik messages: ~30/s (the server allows 200/s)
 const TRACE_INTERVAL_MS = 150;        // POST /ik for the trace: ~6/s, one at a time
 
@@ -22,6 +24,7 @@ export function createIkState() {
     start: null,         // joint names
     end: null,
     solver: 'ccd',
+    maxIterations: DEFAULT_ITERATIONS, // the budget of the live solve
     pickSlot: 'start',   // which joint the next click on the skeleton sets
     target: null,        // [x, y, z] clip space, null until placed
     endPosition: null,   // the end joint in the last drawn pose (clip space)
@@ -30,7 +33,7 @@ export function createIkState() {
     error: null,
     iterations: null,
     trace: [],           // error after each iteration (POST /ik)
-    tolerance: null,     // the solver's default: 1e-3 × the chain's length
+    tolerance: null,     // the tolerance of the last POST /ik (1e-3 × the chain's length)
     message: '',         // the last IK error from the server
     dragging: false,
     messagesSent: 0,     // stream ik messages
@@ -114,24 +117,12 @@ export function createIkController(state, source, hooks) {
   // The pose comes from the HTTP solve rather than the stream's frames.
   const solvedOverHttp = () => state.transport.rest || !source.supportsIk;
 
-  // The solver's default tolerance for a chain (joint names base → end):
-  // 1e-3 × the chain's length in the rest pose. POST /ik does not report it.
-  const chainTolerance = (chain) => {
-    if (!chain || !state.clip || !state.clip.rest) return null;
-    let length = 0;
-    for (let i = 1; i < chain.length; i++) {
-      const a = jointIndex(chain[i - 1]), b = jointIndex(chain[i]);
-      if (a < 0 || b < 0) return null;
-      length += vec3.distance(state.clip.rest[a], state.clip.rest[b]);
-    }
-    return length * 1e-3;
-  };
-
   const request = () => ({
     start: ik.start,
     end: ik.end,
     target: Array.from(ik.target),
     solver: ik.solver,
+    iterations: ik.maxIterations,
   });
 
   const streamThrottle = createThrottle(() => {
@@ -153,7 +144,7 @@ export function createIkController(state, source, hooks) {
       if (!state.clip || state.clip.id !== clipId || !ik.enabled) return;
       solveKey = key;
       ik.trace = result.trace || [];
-      ik.tolerance = chainTolerance(result.chain);
+      ik.tolerance = result.tolerance;
       ik.message = '';
       if (solvedOverHttp()) {
         ik.reached = result.reached;
@@ -224,6 +215,16 @@ export function createIkController(state, source, hooks) {
     setSolver(solver) {
       ik.solver = solver;
       send();
+      hooks.changed();
+    },
+
+    // The live solve's iteration budget: a whole number in 1..MAX_ITERATIONS
+    // (anything else is ignored and the field shows the budget again).
+    setMaxIterations(count) {
+      if (Number.isInteger(count) && count >= 1 && count <= MAX_ITERATIONS) {
+        ik.maxIterations = count;
+        send();
+      }
       hooks.changed();
     },
 

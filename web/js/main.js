@@ -362,6 +362,9 @@ const actions = {
   setIkSolver(solver) {
     ik.setSolver(solver);
   },
+  setIkIterations(count) {
+    ik.setMaxIterations(count);
+  },
   setPickSlot(slot) {
     state.ik.pickSlot = slot;
     changed();

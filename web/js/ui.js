@@ -37,7 +37,7 @@ function setSelectValue(select, value) {
 
 // Bind the page. actions: {selectClip, togglePlay, step, seekFrame, setSpeed,
 // setLoop, setRest, setFollow, resetView, setIkEnabled, setIkChain,
-// setIkSolver, setPickSlot, runComparison}.
+// setIkSolver, setIkIterations, setPickSlot, runComparison}.
 export function createUi(doc, actions) {
   const $ = (id) => doc.getElementById(id);
   const el = {
@@ -47,7 +47,7 @@ export function createUi(doc, actions) {
     follow: $('follow'), resetView: $('reset-view'),
     selection: $('selection'),
     ikPanel: $('ik-panel'), ikEnabled: $('ik-enabled'), ikStart: $('ik-start'), ikEnd: $('ik-end'),
-    ikSolver: $('ik-solver'), ikReached: $('ik-reached'), ikError: $('ik-error'),
+    ikSolver: $('ik-solver'), ikMaxIterations: $('ik-max-iterations'), ikReached: $('ik-reached'), ikError: $('ik-error'),
     ikIterations: $('ik-iterations'), ikDistance: $('ik-distance'), ikMessage: $('ik-message'),
     ikTrace: $('ik-trace'), ikCompare: $('ik-compare'), ikCompareStatus: $('ik-compare-status'),
     ikTable: $('ik-table').tBodies[0], pickSlots: [...doc.querySelectorAll('input[name="pick-slot"]')],
@@ -83,6 +83,8 @@ export function createUi(doc, actions) {
   el.ikStart.addEventListener('change', () => actions.setIkChain(el.ikStart.value, el.ikEnd.value));
   el.ikEnd.addEventListener('change', () => actions.setIkChain(el.ikStart.value, el.ikEnd.value));
   el.ikSolver.addEventListener('change', () => actions.setIkSolver(el.ikSolver.value));
+  el.ikMaxIterations.addEventListener('change', () =>
+    actions.setIkIterations(Number(el.ikMaxIterations.value)));
   for (const radio of el.pickSlots) {
     radio.addEventListener('change', () => { if (radio.checked) actions.setPickSlot(radio.value); });
   }
@@ -208,6 +210,8 @@ export function createUi(doc, actions) {
       setSelectValue(el.ikStart, ik.start);
       setSelectValue(el.ikEnd, ik.end);
       setSelectValue(el.ikSolver, ik.solver);
+      if (doc.activeElement !== el.ikMaxIterations && el.ikMaxIterations.value !== String(ik.maxIterations))
+        el.ikMaxIterations.value = String(ik.maxIterations);
       for (const radio of el.pickSlots) radio.checked = radio.value === ik.pickSlot;
       const live = ik.enabled && ik.target;
       setText(el.ikReached, live && ik.reached != null ? (ik.reached ? 'yes' : 'no') : '–');
