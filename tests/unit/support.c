@@ -126,6 +126,27 @@ void support_free_names(char **names, int count)
     free(names);
 }
 
+int support_each_shared_clip(support_clip_check check, void *context)
+{
+    const char *dir = support_shared_dir();
+    if (dir == NULL)
+        return -1;
+    char **names;
+    int count = support_list_bvh(dir, &names);
+    if (count == 0)
+        fail_msg("the shared corpus %s holds no .bvh file", dir);
+    int failures = 0;
+    for (int i = 0; i < count; i++) {
+        char *path = support_path_join(dir, names[i]);
+        bvh_clip *clip = support_load_clip(path);
+        free(path);
+        failures += check(clip, names[i], context) != 0;
+        bvh_clip_free(clip);
+    }
+    support_free_names(names, count);
+    return failures;
+}
+
 const char *support_data_dir(void)
 {
     static char buffer[4096];

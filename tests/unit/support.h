@@ -43,6 +43,14 @@ const char *support_shared_dir(void);
 int support_list_bvh(const char *dir, char ***names_out);
 void support_free_names(char **names, int count);
 
+/* Load every clip of the shared corpus in name order (failing the running
+ * test when one does not load, or when there are none), pass it to `check`
+ * with its file name and `context`, and free it. Returns how many calls
+ * returned nonzero, or -1 when the corpus is absent (after
+ * support_shared_dir's message): the caller should then skip(). */
+typedef int (*support_clip_check)(const bvh_clip *clip, const char *name, void *context);
+int support_each_shared_clip(support_clip_check check, void *context);
+
 /* The project's tests/data folder: BVHD_TEST_DATA when set, else the
  * folder beside this source file ("tests/unit/../data" as the Makefile
  * compiles it from the project root, which is where tests run). */

@@ -152,52 +152,39 @@ static double pose_round_trip_error(const bvh_clip *clip, int *worst_frame, int 
 
 /* ---- the shared corpus --------------------------------------------------------------- */
 
+static int check_round_trip(const bvh_clip *clip, const char *name, void *context)
+{
+    (void)context;
+    return round_trip_differences(clip, name);
+}
+
 static void test_round_trip_shared_corpus(void **state)
 {
     (void)state;
-    const char *dir = support_shared_dir();
-    if (dir == NULL)
+    int failures = support_each_shared_clip(check_round_trip, NULL);
+    if (failures < 0)
         skip();
-    char **names;
-    int count = support_list_bvh(dir, &names);
-    assert_true(count > 0);
-    int failures = 0;
-    for (int i = 0; i < count; i++) {
-        char *path = support_path_join(dir, names[i]);
-        bvh_clip *clip = support_load_clip(path);
-        free(path);
-        failures += round_trip_differences(clip, names[i]) != 0;
-        bvh_clip_free(clip);
-    }
-    support_free_names(names, count);
     assert_int_equal(failures, 0);
+}
+
+static int check_pose_round_trip(const bvh_clip *clip, const char *name, void *context)
+{
+    (void)context;
+    double height = bvh_clip_height(clip);
+    int frame, joint;
+    double worst = pose_round_trip_error(clip, &frame, &joint);
+    int bad = !(worst <= 1e-9 * height);
+    print_message("  %-45s worst FK error %.3g (%.3g x height) frame %d joint %d%s\n", name,
+                  worst, worst / height, frame, joint, bad ? "  <- over 1e-9 x height" : "");
+    return bad;
 }
 
 static void test_pose_round_trip_shared_corpus(void **state)
 {
     (void)state;
-    const char *dir = support_shared_dir();
-    if (dir == NULL)
+    int failures = support_each_shared_clip(check_pose_round_trip, NULL);
+    if (failures < 0)
         skip();
-    char **names;
-    int count = support_list_bvh(dir, &names);
-    assert_true(count > 0);
-    int failures = 0;
-    for (int i = 0; i < count; i++) {
-        char *path = support_path_join(dir, names[i]);
-        bvh_clip *clip = support_load_clip(path);
-        free(path);
-        double height = bvh_clip_height(clip);
-        int frame, joint;
-        double worst = pose_round_trip_error(clip, &frame, &joint);
-        int bad = !(worst <= 1e-9 * height);
-        print_message("  %-45s worst FK error %.3g (%.3g x height) frame %d joint %d%s\n",
-                      names[i], worst, worst / height, frame, joint,
-                      bad ? "  <- over 1e-9 x height" : "");
-        failures += bad;
-        bvh_clip_free(clip);
-    }
-    support_free_names(names, count);
     assert_int_equal(failures, 0);
 }
 

@@ -428,40 +428,37 @@ static void test_fk_matches_reference_on_chain(void **state)
     bvh_clip_free(clip);
 }
 
+/* FK against the independent matrix implementation on every frame: 1 when
+ * the clip is off by more than 1e-5 x height (or 1e-9 in orientation). */
+static int check_clip_accuracy(const bvh_clip *clip, const char *name, void *context)
+{
+    double *worst_relative = context;
+    double height = bvh_clip_height(clip);
+    assert_true(height > 0.0);
+    accuracy acc = measure_clip(clip);
+    double relative = acc.position_error / height;
+    if (relative > *worst_relative)
+        *worst_relative = relative;
+    print_message("  %-45s %5d frames %3d joints height %8.3f: worst position error %.3g "
+                  "(%.3g x height, frame %d joint %d), worst orientation entry error %.3g\n",
+                  name, clip->frame_count, clip->joint_count, height, acc.position_error,
+                  relative, acc.worst_frame, acc.worst_joint, acc.orientation_error);
+    if (!(acc.position_error <= 1e-5 * height) || !(acc.orientation_error <= 1e-9)) {
+        print_message("  ^ FAILS: tolerance 1e-5 x height = %.3g, orientation 1e-9\n",
+                      1e-5 * height);
+        return 1;
+    }
+    return 0;
+}
+
 static void test_fk_accuracy_on_shared_corpus(void **state)
 {
     (void)state;
-    const char *dir = support_shared_dir();
-    if (dir == NULL)
-        skip();
-    char **names;
-    int count = support_list_bvh(dir, &names);
-    assert_true(count > 0);
-    int failures = 0;
     double worst_relative = 0.0;
-    for (int i = 0; i < count; i++) {
-        char *path = support_path_join(dir, names[i]);
-        bvh_clip *clip = support_load_clip(path);
-        free(path);
-        double height = bvh_clip_height(clip);
-        assert_true(height > 0.0);
-        accuracy acc = measure_clip(clip);
-        double relative = acc.position_error / height;
-        if (relative > worst_relative)
-            worst_relative = relative;
-        print_message("  %-45s %5d frames %3d joints height %8.3f: worst position error %.3g "
-                      "(%.3g x height, frame %d joint %d), worst orientation entry error %.3g\n",
-                      names[i], clip->frame_count, clip->joint_count, height, acc.position_error,
-                      relative, acc.worst_frame, acc.worst_joint, acc.orientation_error);
-        if (!(acc.position_error <= 1e-5 * height) || !(acc.orientation_error <= 1e-9)) {
-            print_message("  ^ FAILS: tolerance 1e-5 x height = %.3g, orientation 1e-9\n",
-                          1e-5 * height);
-            failures++;
-        }
-        bvh_clip_free(clip);
-    }
+    int failures = support_each_shared_clip(check_clip_accuracy, &worst_relative);
+    if (failures < 0)
+        skip();
     print_message("  worst over the corpus: %.3g x height\n", worst_relative);
-    support_free_names(names, count);
     assert_int_equal(failures, 0);
 }
 

@@ -318,51 +318,47 @@ static void test_single_frame(void **state)
 
 /* ---- the shared corpus ------------------------------------------------------------- */
 
+/* Sampling at frame times gives the frames, and half-way between two frames
+ * (also across the loop point) the blend of the two; 1 when it does not. */
+static int check_clip_sampling(const bvh_clip *clip, const char *name, void *context)
+{
+    (void)context;
+    buffers b = buffers_new(clip);
+    double tolerance = 1e-9 * bvh_clip_height(clip);
+    double worst = 0.0;
+    for (int loop = 0; loop < 2; loop++)
+        for (int k = 0; k < clip->frame_count; k++) {
+            sample_ok(clip, &b, k * clip->frame_time_s, loop, NULL);
+            double d = distance_to_frame(clip, &b, k);
+            if (!(d <= worst))
+                worst = d;
+        }
+    int bad = 0;
+    if (!(worst <= tolerance)) {
+        print_message("%s: sampling at frame times is %.3g from fk_frame (tolerance %.3g)\n",
+                      name, worst, tolerance);
+        bad = 1;
+    }
+    for (int k = 0; !bad && k + 1 < clip->frame_count; k++) {
+        sample_ok(clip, &b, (k + 0.5) * clip->frame_time_s, false, NULL);
+        bad = midpoint_differs(clip, &b, k, k + 1, tolerance);
+    }
+    if (!bad && clip->frame_count > 1) {
+        sample_ok(clip, &b, (clip->frame_count - 0.5) * clip->frame_time_s, true, NULL);
+        bad = midpoint_differs(clip, &b, clip->frame_count - 1, 0, tolerance);
+    }
+    if (bad)
+        print_message("  ^ in %s\n", name);
+    buffers_free(&b);
+    return bad;
+}
+
 static void test_shared_corpus(void **state)
 {
     (void)state;
-    const char *dir = support_shared_dir();
-    if (dir == NULL)
+    int failures = support_each_shared_clip(check_clip_sampling, NULL);
+    if (failures < 0)
         skip();
-    char **names;
-    int count = support_list_bvh(dir, &names);
-    assert_true(count > 0);
-    int failures = 0;
-    for (int i = 0; i < count; i++) {
-        char *path = support_path_join(dir, names[i]);
-        bvh_clip *clip = support_load_clip(path);
-        free(path);
-        buffers b = buffers_new(clip);
-        double tolerance = 1e-9 * bvh_clip_height(clip);
-        double worst = 0.0;
-        for (int loop = 0; loop < 2; loop++)
-            for (int k = 0; k < clip->frame_count; k++) {
-                sample_ok(clip, &b, k * clip->frame_time_s, loop, NULL);
-                double d = distance_to_frame(clip, &b, k);
-                if (!(d <= worst))
-                    worst = d;
-            }
-        int bad = 0;
-        if (!(worst <= tolerance)) {
-            print_message("%s: sampling at frame times is %.3g from fk_frame (tolerance %.3g)\n",
-                          names[i], worst, tolerance);
-            bad = 1;
-        }
-        for (int k = 0; !bad && k + 1 < clip->frame_count; k++) {
-            sample_ok(clip, &b, (k + 0.5) * clip->frame_time_s, false, NULL);
-            bad = midpoint_differs(clip, &b, k, k + 1, tolerance);
-        }
-        if (!bad && clip->frame_count > 1) {
-            sample_ok(clip, &b, (clip->frame_count - 0.5) * clip->frame_time_s, true, NULL);
-            bad = midpoint_differs(clip, &b, clip->frame_count - 1, 0, tolerance);
-        }
-        if (bad)
-            print_message("  ^ in %s\n", names[i]);
-        failures += bad;
-        buffers_free(&b);
-        bvh_clip_free(clip);
-    }
-    support_free_names(names, count);
     assert_int_equal(failures, 0);
 }
 
