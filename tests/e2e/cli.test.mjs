@@ -3,39 +3,22 @@ import { test } from 'node:test';
 import assert from 'node:assert/strict';
 import { readFileSync, writeFileSync } from 'node:fs';
 import path from 'node:path';
-import { runBvhd, runJson, sharedCorpus, tempDir, projectRoot } from './helpers.mjs';
+import { runBvhd, runJson, sharedCorpus, tempDir, tinyBvh, projectRoot } from './helpers.mjs';
 
 const corpus = sharedCorpus();
 const shared = (name) => path.join(corpus.dir, name);
 
-// A tiny clip written here: root with 6 channels, one child, one End Site.
-const tinyBvh = `HIERARCHY
-ROOT Hips
-{
-  OFFSET 0 10 0
-  CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation
-  JOINT Spine
-  {
-    OFFSET 0 5 0
-    CHANNELS 3 Zrotation Xrotation Yrotation
-    End Site
-    {
-      OFFSET 0 3 0
-    }
-  }
-}
-MOTION
-Frames: 3
-Frame Time: 0.5
-0 10 0 0 0 0 0 0 0
-1 10 0 90 0 0 0 0 0
-2 10 0 90 0 0 90 0 0
-`;
+// Three frames: a turn about Z, then also about X.
+const tinyText = tinyBvh([
+  [0, 10, 0, 0, 0, 0, 0, 0, 0],
+  [1, 10, 0, 90, 0, 0, 0, 0, 0],
+  [2, 10, 0, 90, 0, 0, 90, 0, 0],
+]);
 
 function tinyFile() {
   const dir = tempDir();
   const file = path.join(dir, 'tiny.bvh');
-  writeFileSync(file, tinyBvh);
+  writeFileSync(file, tinyText);
   return file;
 }
 
@@ -135,7 +118,7 @@ test('every shared clip loads through the CLI', { skip: corpus.skip }, () => {
 test('a malformed file is refused with file:line: message and exit status 2', () => {
   const dir = tempDir();
   const file = path.join(dir, 'bad.bvh');
-  writeFileSync(file, tinyBvh.replace('Xrotation Yrotation\n  JOINT', 'Xrotation Wrotation\n  JOINT'));
+  writeFileSync(file, tinyText.replace('Xrotation Yrotation\n  JOINT', 'Xrotation Wrotation\n  JOINT'));
   const r = runBvhd(['info', file]);
   assert.equal(r.status, 2);
   assert.equal(r.stdout.length, 0);

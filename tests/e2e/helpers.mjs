@@ -37,6 +37,31 @@ export function sharedCorpus() {
   return { dir: null, skip: `shared BVH corpus not found at ${dir}` };
 }
 
+// A tiny clip: root Hips (6 channels, rotations ZXY), one child Spine
+// (3 channels), one End Site; frames of 0.5 s, one row of 9 values each.
+export function tinyBvh(rows) {
+  return `HIERARCHY
+ROOT Hips
+{
+  OFFSET 0 10 0
+  CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation
+  JOINT Spine
+  {
+    OFFSET 0 5 0
+    CHANNELS 3 Zrotation Xrotation Yrotation
+    End Site
+    {
+      OFFSET 0 3 0
+    }
+  }
+}
+MOTION
+Frames: ${rows.length}
+Frame Time: 0.5
+${rows.map((row) => row.join(' ')).join('\n')}
+`;
+}
+
 export function tempDir(prefix = 'bvhd-test-') {
   return mkdtempSync(path.join(tmpdir(), prefix));
 }

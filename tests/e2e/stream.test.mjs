@@ -14,7 +14,7 @@ import { copyFileSync, mkdirSync, readFileSync, rmSync, writeFileSync } from 'no
 import path from 'node:path';
 import { setTimeout as sleep } from 'node:timers/promises';
 import WebSocket from 'ws';
-import { projectRoot, tempDir } from './helpers.mjs';
+import { projectRoot, tempDir, tinyBvh } from './helpers.mjs';
 import { fetchWithTimeout, startServer, stopAll } from './server.mjs';
 
 const TOKEN = 'e2e-stream-token-0123456789';
@@ -46,27 +46,10 @@ function wideBvh(children = 500, frames = 2) {
 
 // Three joints, two frames of 0.5 s (a 1 s loop): served as 'tiny', and what
 // a clip is replaced with while streamed.
-const tinyBvh = `HIERARCHY
-ROOT Hips
-{
-  OFFSET 0 10 0
-  CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation
-  JOINT Spine
-  {
-    OFFSET 0 5 0
-    CHANNELS 3 Zrotation Xrotation Yrotation
-    End Site
-    {
-      OFFSET 0 3 0
-    }
-  }
-}
-MOTION
-Frames: 2
-Frame Time: 0.5
-0 10 0 0 0 0 0 0 0
-1 10 0 90 0 0 0 0 0
-`;
+const tinyText = tinyBvh([
+  [0, 10, 0, 0, 0, 0, 0, 0, 0],
+  [1, 10, 0, 90, 0, 0, 0, 0, 0],
+]);
 
 // ---- the daemon ------------------------------------------------------------
 
@@ -353,7 +336,7 @@ describe('stream: one daemon over walk.bvh (and a wide clip)', () => {
   before(async () => {
     server = await startDaemon({
       env: { BVHD_ADMIN_TOKEN: TOKEN },
-      extraClips: { wide: wideBvh(), tiny: tinyBvh },
+      extraClips: { wide: wideBvh(), tiny: tinyText },
     });
     walkInfo = await getJson(server, '/clips/walk');
     walkFrames = (await getJson(server, '/clips/walk/frames')).frames;
@@ -923,7 +906,7 @@ describe('stream: one daemon over walk.bvh (and a wide clip)', () => {
     assert.equal(first.positions.length, WALK.joints);
 
     // replaced by a 3-joint clip: the stream follows the new skeleton
-    response = await fetchWithTimeout(`${server.base}/clips/doomed`, { method: 'PUT', body: tinyBvh, headers: auth });
+    response = await fetchWithTimeout(`${server.base}/clips/doomed`, { method: 'PUT', body: tinyText, headers: auth });
     assert.equal(response.status, 201, await response.text());
     let mark = client.messages.length;
     const small = await client.next((m) => isFrame(m) && m.positions.length === 3, { from: mark, timeoutMs: 2000 });
