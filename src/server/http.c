@@ -195,24 +195,34 @@ static struct MHD_Response *text_response(char *text, size_t length, const char 
     return response;
 }
 
-static enum MHD_Result send_json(http_server *s, struct MHD_Connection *c, request *r,
-                                 unsigned status, json_t *value, int precision)
+/* `value` (whose reference this takes) as compact JSON in a new response,
+ * its length in *length_out; NULL when out of memory. */
+static struct MHD_Response *json_response(json_t *value, int precision, size_t *length_out)
 {
     char *text = value ? json_dumps(value, JSON_COMPACT | JSON_REAL_PRECISION(precision)) : NULL;
     json_decref(value);
-    if (text == NULL)
-        return queue(s, c, r, status, NULL, 0);
-    size_t length = strlen(text);
-    return queue(s, c, r, status, text_response(text, length, "application/json"), length);
+    *length_out = text ? strlen(text) : 0;
+    return text ? text_response(text, *length_out, "application/json") : NULL;
 }
 
-/* {"error":{"code","message"[, "line"]}} */
-static enum MHD_Result send_error_line(http_server *s, struct MHD_Connection *c, request *r,
+static enum MHD_Result send_json(http_server *s, struct MHD_Connection *c, request *r,
+                                 unsigned status, json_t *value, int precision)
+{
+    size_t length;
+    struct MHD_Response *response = json_response(value, precision, &length);
+    return queue(s, c, r, status, response, length);
+}
+
+/* {"error":{"code","message"[, "line"]}}, with one more header when
+ * `header` is not NULL (WWW-Authenticate, Allow). */
+static enum MHD_Result send_error_full(http_server *s, struct MHD_Connection *c, request *r,
                                        unsigned status, const char *code, int line,
+                                       const char *header, const char *header_value,
                                        const char *format, ...)
-    __attribute__((format(printf, 7, 8)));
-static enum MHD_Result send_error_line(http_server *s, struct MHD_Connection *c, request *r,
+    __attribute__((format(printf, 9, 10)));
+static enum MHD_Result send_error_full(http_server *s, struct MHD_Connection *c, request *r,
                                        unsigned status, const char *code, int line,
+                                       const char *header, const char *header_value,
                                        const char *format, ...)
 {
     char message[512];
@@ -224,8 +234,15 @@ static enum MHD_Result send_error_line(http_server *s, struct MHD_Connection *c,
     for (char *p = message; *p; p++)
         if ((unsigned char)*p >= 0x80 || (unsigned char)*p < 0x20)
             *p = '?';
-    return send_json(s, c, r, status, api_error_new(code, message, line), 7);
+    size_t length;
+    struct MHD_Response *response = json_response(api_error_new(code, message, line), 7, &length);
+    if (response && header)
+        MHD_add_response_header(response, header, header_value);
+    return queue(s, c, r, status, response, length);
 }
+
+#define send_error_line(s, c, r, status, code, line, ...) \
+    send_error_full(s, c, r, status, code, line, NULL, NULL, __VA_ARGS__)
 
 #define send_error(s, c, r, status, code, ...) send_error_line(s, c, r, status, code, 0, __VA_ARGS__)
 
@@ -386,19 +403,9 @@ static bool authorized(http_server *s, struct MHD_Connection *c, request *r, enu
         ok = diff == 0;
     }
     if (!ok) {
-        struct MHD_Response *response = NULL;
-        json_t *body = api_error_new("unauthorized",
-                                     header ? "the bearer token is not the admin token"
-                                            : "missing 'Authorization: Bearer TOKEN'",
-                                     0);
-        char *text = body ? json_dumps(body, JSON_COMPACT) : NULL;
-        json_decref(body);
-        size_t length = text ? strlen(text) : 0;
-        if (text)
-            response = text_response(text, length, "application/json");
-        if (response)
-            MHD_add_response_header(response, "WWW-Authenticate", "Bearer");
-        *out = queue(s, c, r, 401, response, length);
+        *out = send_error_full(s, c, r, 401, "unauthorized", 0, "WWW-Authenticate", "Bearer",
+                               "%s", header ? "the bearer token is not the admin token"
+                                            : "missing 'Authorization: Bearer TOKEN'");
         return false;
     }
     return true;
@@ -1130,35 +1137,15 @@ static enum MHD_Result on_request(void *cls, struct MHD_Connection *c, const cha
     if (route < 0) {
         if (bit == M_GET)
             return h_static(s, c, r, url);
-        if (strncmp(url, "/clips", 6) == 0 || strcmp(url, "/") == 0 || bit == 0) {
-            struct MHD_Response *response = NULL;
-            json_t *body = api_error_new("method_not_allowed", "only GET and HEAD are served here", 0);
-            char *text = body ? json_dumps(body, JSON_COMPACT) : NULL;
-            json_decref(body);
-            size_t length = text ? strlen(text) : 0;
-            if (text)
-                response = text_response(text, length, "application/json");
-            if (response)
-                MHD_add_response_header(response, "Allow", "GET, HEAD");
-            return queue(s, c, r, 405, response, length);
-        }
+        if (strncmp(url, "/clips", 6) == 0 || strcmp(url, "/") == 0 || bit == 0)
+            return send_error_full(s, c, r, 405, "method_not_allowed", 0, "Allow", "GET, HEAD",
+                                   "only GET and HEAD are served here");
         return send_error(s, c, r, 404, "not_found", "nothing at '%.200s'", url);
     }
-    if (!(routes[route].methods & bit)) {
-        struct MHD_Response *response = NULL;
-        char message[128];
-        snprintf(message, sizeof message, "%.11s is not allowed here; allowed: %s", method,
-                 routes[route].allow);
-        json_t *body = api_error_new("method_not_allowed", message, 0);
-        char *text = body ? json_dumps(body, JSON_COMPACT) : NULL;
-        json_decref(body);
-        size_t length = text ? strlen(text) : 0;
-        if (text)
-            response = text_response(text, length, "application/json");
-        if (response)
-            MHD_add_response_header(response, "Allow", routes[route].allow);
-        return queue(s, c, r, 405, response, length);
-    }
+    if (!(routes[route].methods & bit))
+        return send_error_full(s, c, r, 405, "method_not_allowed", 0, "Allow",
+                               routes[route].allow, "%.11s is not allowed here; allowed: %s",
+                               method, routes[route].allow);
     store_entry *e = NULL;
     if (routes[route].names_clip && bit == M_GET) {
         e = lookup_clip(s, params[0]);
