@@ -24,6 +24,20 @@ function serverEnv(env) {
   return { ...out, ...env };
 }
 
+// Spawn `bvhd serve ARGS`, remembered in `live` until it exits, its stderr
+// as text.
+function spawnServe(args, env, cwd) {
+  const child = spawn(bvhdBin, ['serve', ...args], {
+    cwd,
+    env: serverEnv(env),
+    stdio: ['ignore', 'ignore', 'pipe'],
+  });
+  live.add(child);
+  child.once('exit', () => live.delete(child));
+  child.stderr.setEncoding('utf8');
+  return child;
+}
+
 // Resolves with {code, signal} when the child exits, or rejects after ms.
 function exitOf(child, ms) {
   if (child.exitCode !== null || child.signalCode !== null) {
@@ -44,16 +58,9 @@ function exitOf(child, ms) {
 // SIGTERM and resolves with {code, signal, log} once the daemon has exited.
 // Rejects (after killing the child) when the daemon exits or stays silent.
 export async function startServer({ args = [], env = {}, cwd, timeoutMs = 20000 } = {}) {
-  const child = spawn(bvhdBin, ['serve', ...args], {
-    cwd,
-    env: serverEnv(env),
-    stdio: ['ignore', 'ignore', 'pipe'],
-  });
-  live.add(child);
-  child.once('exit', () => live.delete(child));
+  const child = spawnServe(args, env, cwd);
   let stderr = '';
   const waiters = new Set();
-  child.stderr.setEncoding('utf8');
   child.stderr.on('data', (chunk) => {
     stderr += chunk;
     for (const w of waiters) w();
@@ -119,15 +126,8 @@ export async function startServer({ args = [], env = {}, cwd, timeoutMs = 20000 
 // {code, signal, stderr}; when the daemon starts listening (or hangs)
 // instead, it is killed and the promise rejects.
 export async function runServeExpectingFailure({ args = [], env = {}, cwd, timeoutMs = 15000 } = {}) {
-  const child = spawn(bvhdBin, ['serve', ...args], {
-    cwd,
-    env: serverEnv(env),
-    stdio: ['ignore', 'ignore', 'pipe'],
-  });
-  live.add(child);
-  child.once('exit', () => live.delete(child));
+  const child = spawnServe(args, env, cwd);
   let stderr = '';
-  child.stderr.setEncoding('utf8');
   child.stderr.on('data', (chunk) => {
     stderr += chunk;
     if (/listening on/.test(stderr)) child.kill('SIGKILL');
