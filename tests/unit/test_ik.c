@@ -786,6 +786,18 @@ static const target_distribution DISTRIBUTIONS[] = {
 };
 enum { DISTRIBUTION_COUNT = sizeof DISTRIBUTIONS / sizeof DISTRIBUTIONS[0] };
 
+/* Set the input pose `dist` starts from (the rest pose or a random clip
+ * frame) and draw a reachable target from it. */
+static void fixture_draw_target(fixture *f, const target_distribution *dist, uint64_t *rng,
+                                double target[3])
+{
+    if (dist->from_frame)
+        fixture_set_random_frame(f, rng);
+    else
+        fixture_set_rest(f);
+    fixture_fk_target(f, rng, dist->range_deg, target);
+}
+
 static const chain_spec *const SUCCESS_CHAINS[] = {
     &CHAIN_CMU01_ARM_3,        &CHAIN_CMU12_ARM_3,         &CHAIN_WALK_LEG_3,
     &CHAIN_CMU01_ARM_5,        &CHAIN_CMU01_LEG_5,         &CHAIN_WALK_LEG_5,
@@ -876,12 +888,8 @@ static void run_success_rates(ik_solver solver, uint64_t seed)
             int reached = 0, converged = 0;
             double worst = 0.0;
             for (int trial = 0; trial < SUCCESS_TRIALS; trial++) {
-                if (dist->from_frame)
-                    fixture_set_random_frame(&f, &rng);
-                else
-                    fixture_set_rest(&f);
                 double target[3];
-                fixture_fk_target(&f, &rng, dist->range_deg, target);
+                fixture_draw_target(&f, dist, &rng, target);
                 ik_options options = {.solver = solver, .max_iterations = SUCCESS_ITERATIONS};
                 ik_result result;
                 if (fixture_solve(&f, &options, target, &result)) {
@@ -1028,12 +1036,8 @@ static void test_ccd_is_textbook_ccd(void **state)
             int ours_reached = 0, reference_reached = 0, misses = 0;
             double worst_trace = 0.0, worst_rate = 0.0;
             for (int trial = 0; trial < TARGETS; trial++) {
-                if (dist->from_frame)
-                    fixture_set_random_frame(&f, &rng);
-                else
-                    fixture_set_rest(&f);
                 double target[3];
-                fixture_fk_target(&f, &rng, dist->range_deg, target);
+                fixture_draw_target(&f, dist, &rng, target);
                 ik_options options = {.solver = IK_CCD, .max_iterations = SUCCESS_ITERATIONS};
                 ik_result result;
                 bool reached = fixture_solve(&f, &options, target, &result);
