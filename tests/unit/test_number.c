@@ -272,6 +272,18 @@ static void test_parse_correctly_rounded_near_midpoints(void **state)
 
 /* ---- number_format ---------------------------------------------------------------- */
 
+/* A finite double from random bits: every exponent, sub-normals included. */
+static double random_finite_double(uint64_t *rng)
+{
+    for (;;) {
+        uint64_t bits = support_random_u64(rng);
+        double v;
+        memcpy(&v, &bits, sizeof v);
+        if (isfinite(v))
+            return v;
+    }
+}
+
 static void check_format_round_trip(double value)
 {
     char text[40];
@@ -317,13 +329,7 @@ static void test_format_round_trip(void **state)
     uint64_t rng = 0x6A09E667F3BCC909u;
     int done = 0;
     while (done < 20000) {
-        /* random bit patterns cover every exponent, sub-normals included */
-        uint64_t bits = support_random_u64(&rng);
-        double v;
-        memcpy(&v, &bits, sizeof v);
-        if (!isfinite(v))
-            continue;
-        check_format_round_trip(v);
+        check_format_round_trip(random_finite_double(&rng));
         /* and values the size of mocap channels */
         check_format_round_trip(support_random_range(&rng, -360.0, 360.0));
         done++;
@@ -340,12 +346,7 @@ static void test_format_agrees_with_strtod(void **state)
     uint64_t rng = 0x6A09E667F3BCC909u;
     int done = 0;
     while (done < 20000) {
-        uint64_t bits = support_random_u64(&rng);
-        double v;
-        memcpy(&v, &bits, sizeof v);
-        if (!isfinite(v))
-            continue;
-        disagreements += !format_means_the_same_to_strtod(v);
+        disagreements += !format_means_the_same_to_strtod(random_finite_double(&rng));
         disagreements += !format_means_the_same_to_strtod(support_random_range(&rng, -360.0, 360.0));
         done++;
     }
