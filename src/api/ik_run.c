@@ -268,10 +268,7 @@ static int starting_pose(const bvh_clip *clip, const ik_request *request, double
             return bvhd_error_set(err, BVHD_E_RANGE, 0, 0,
                                   "no frame %d in the clip (it has frames 0 to %d)", request->frame,
                                   clip->frame_count - 1);
-        memcpy(rotations, clip->local_rotations + (size_t)request->frame * joints * 4,
-               joints * 4 * sizeof(double));
-        memcpy(translations, clip->local_translations + (size_t)request->frame * joints * 3,
-               joints * 3 * sizeof(double));
+        bvh_clip_frame_pose(clip, request->frame, rotations, translations);
         *frame_out = request->frame;
         *time_out = request->frame * clip->frame_time_s;
         return 0;

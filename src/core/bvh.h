@@ -88,6 +88,14 @@ int bvh_clip_new(const bvh_joint *joints, int joint_count, int frame_count,
  * changing motion. Returns 0 or BVHD_E_NOMEM. */
 int bvh_clip_derive(bvh_clip *clip, bvhd_error *err);
 
+/* The local pose of one MOTION frame: joint_count rotations [x, y, z, w]
+ * and joint_count translations (L_i) into caller buffers. This is the one
+ * way code outside the clip model reads per-frame local poses, so the clip
+ * may store them however it likes. Returns 0, or BVHD_E_RANGE for a frame
+ * outside 0..frame_count-1 (nothing written). */
+int bvh_clip_frame_pose(const bvh_clip *clip, int frame, double *local_rotations,
+                        double *local_translations);
+
 /* Append a warning ("line N: ..." style text) to the clip; at most
  * BVH_MAX_WARNINGS are kept. Returns 0 or BVHD_E_NOMEM. */
 int bvh_clip_add_warning(bvh_clip *clip, const char *format, ...)

@@ -172,6 +172,17 @@ void bvh_channels_to_pose(const bvh_clip *clip, const double *row,
                             local_translations + 3 * j);
 }
 
+int bvh_clip_frame_pose(const bvh_clip *clip, int frame, double *local_rotations,
+                        double *local_translations)
+{
+    if (frame < 0 || frame >= clip->frame_count)
+        return BVHD_E_RANGE;
+    size_t joints = (size_t)clip->joint_count, base = (size_t)frame * joints;
+    memcpy(local_rotations, clip->local_rotations + 4 * base, joints * 4 * sizeof(double));
+    memcpy(local_translations, clip->local_translations + 3 * base, joints * 3 * sizeof(double));
+    return 0;
+}
+
 int bvh_clip_derive(bvh_clip *clip, bvhd_error *err)
 {
     size_t entries = (size_t)clip->frame_count * (size_t)clip->joint_count;

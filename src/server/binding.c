@@ -53,16 +53,13 @@ int binding_pose(binding *b, const player_frame *frame, const double **positions
     const bvh_clip *clip = e->clip;
     size_t joints = (size_t)b->joints;
     if (frame->exact && b->plan == NULL) {
-        *positions = e->positions + (size_t)frame->frame * joints * 3;
-        *orientations = e->orientations + (size_t)frame->frame * joints * 4;
-        return 0;
+        *positions = b->global;
+        *orientations = b->global + joints * 3;
+        return store_entry_pose(e, frame->frame, b->global, b->global + joints * 3);
     }
     double *local_r = b->local, *local_t = b->local + joints * 4;
     if (frame->exact) {
-        memcpy(local_r, clip->local_rotations + (size_t)frame->frame * joints * 4,
-               joints * 4 * sizeof(double));
-        memcpy(local_t, clip->local_translations + (size_t)frame->frame * joints * 3,
-               joints * 3 * sizeof(double));
+        bvh_clip_frame_pose(clip, frame->frame, local_r, local_t);
     } else {
         sample_pose(clip, frame->t, true, local_r, local_t, NULL); /* t is already placed */
     }

@@ -215,6 +215,17 @@ size_t store_count(store *s)
     return n;
 }
 
+int store_entry_pose(const store_entry *e, int frame, double *positions, double *orientations)
+{
+    if (frame < 0 || frame >= e->clip->frame_count)
+        return BVHD_E_RANGE;
+    size_t joints = (size_t)e->clip->joint_count;
+    memcpy(positions, e->positions + (size_t)frame * joints * 3, joints * 3 * sizeof(double));
+    memcpy(orientations, e->orientations + (size_t)frame * joints * 4,
+           joints * 4 * sizeof(double));
+    return 0;
+}
+
 const char *store_frame_json(store_entry *e, int frame, size_t *length_out)
 {
     char *text = atomic_load_explicit(&e->frame_json[frame], memory_order_acquire);

@@ -67,6 +67,13 @@ store_entry **store_list(store *s, size_t *count_out);
 /* Number of clips. */
 size_t store_count(store *s);
 
+/* Global positions (joint_count × 3) and orientations (joint_count × 4) of
+ * clip frame n (0 <= n < frame_count) into caller buffers. This is the one
+ * way code outside the store reads an entry's FK, so the store may keep it
+ * or compute it on demand. Returns 0 or BVHD_E_RANGE (nothing written). */
+int store_entry_pose(const store_entry *entry, int frame, double *positions,
+                     double *orientations);
+
 /* The cached FRAME JSON of frame n (0 <= n < frame_count), encoding it on
  * first use. The text lives as long as the entry. NULL when out of memory. */
 const char *store_frame_json(store_entry *entry, int frame, size_t *length_out);
