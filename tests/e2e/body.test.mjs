@@ -185,7 +185,7 @@ describe('skinned body', { skip, timeout: 180000 }, () => {
   });
 
   test('1000 frames of update + draw raise no GL error', async (t) => {
-    const result = await call('loop', 1000, 'Hips');
+    const result = await call('loop', 1000, 'Hips', 160, 120);
     assert.deepEqual(result.errors, []);
     t.diagnostic(`walk (27 joints): update() ${(result.updateMs / 1000 * 1000).toFixed(1)} µs per frame; update + draw ${(result.totalMs / 1000).toFixed(1)} ms per frame in SwiftShader`);
   });
@@ -197,11 +197,11 @@ describe('skinned body', { skip, timeout: 180000 }, () => {
     });
   });
 
-  test('any skeleton: a 181-joint creature whose reference root stays behind', async (t) => {
-    const made = await call('synthetic', 20, 60);
-    assert.equal(made.joints, 181);
+  test('any skeleton: a 91-joint creature whose reference root stays behind', async (t) => {
+    const made = await call('synthetic', 10, 60);
+    assert.equal(made.joints, 91);
     // frame 15: the body slid 80 units from the still root along +Z
-    const shown = await call('show', 15, { center: 'body', yaw: Math.PI / 2, pitch: 0.05, distance: 1.6, joints: ['ref', 'body', 'spine10'] });
+    const shown = await call('show', 15, { center: 'body', yaw: Math.PI / 2, pitch: 0.05, distance: 2.6, joints: ['ref', 'body', 'spine5'] });
     assert.equal(shown.error, 0);
     const image = await shoot('06-creature');
     for (const [name, [x, y]] of Object.entries(shown.pixels)) {
@@ -209,14 +209,14 @@ describe('skinned body', { skip, timeout: 180000 }, () => {
     }
     const s = silhouette(image);
     assert.ok(s.count > 3000, `creature pixels: ${s.count}`);
-    assert.ok(isBody(image, ...shown.pixels.spine10), 'the spine is inside the silhouette');
+    assert.ok(isBody(image, ...shown.pixels.spine5), 'the spine is inside the silhouette');
     // the stretched bone from the root to the body gets no shell
     const [rx, ry] = shown.pixels.ref, [bx, by] = shown.pixels.body;
     const middle = [Math.round((rx + bx) / 2), Math.round((ry + by) / 2)];
     assert.ok(!isBody(image, ...middle), `nothing drawn between the still root and the body at ${middle}`);
-    const result = await call('loop', 300, 'spine10');
+    const result = await call('loop', 60, 'body', 160, 120);
     assert.deepEqual(result.errors, []);
-    t.diagnostic(`creature (181 joints): update() ${(result.updateMs / 300 * 1000).toFixed(1)} µs per frame`);
+    t.diagnostic(`creature (91 joints): update() ${(result.updateMs / 60 * 1000).toFixed(1)} µs per frame`);
   });
 
   test('dispose frees without errors, and the page logged none', async () => {

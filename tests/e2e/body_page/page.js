@@ -175,9 +175,11 @@ window.bodyPage = {
     return { pixels, error: gl.getError() };
   },
 
-  // update + draw `count` times over the frames; the GL errors seen and the
-  // milliseconds spent in update() (the per-frame CPU cost of the body).
-  loop(count, center) {
+  // update + draw `count` times over the frames into a width × height
+  // corner of the canvas (SwiftShader fills pixels on the CPU); the GL
+  // errors seen and the milliseconds spent in update() (the per-frame CPU
+  // cost of the body) and in all.
+  loop(count, center, width = canvas.width, height = canvas.height) {
     const errors = [];
     let updateMs = 0;
     const start = performance.now();
@@ -188,7 +190,12 @@ window.bodyPage = {
       body.update(frame.positions, frame.orientations);
       updateMs += performance.now() - t0;
       setCamera([frame.positions[c * 3], frame.positions[c * 3 + 1], frame.positions[c * 3 + 2]], Math.PI / 2, 0.1, 1.6 * rig.size);
-      clear();
+      gl.viewport(0, 0, width, height);
+      gl.enable(gl.SCISSOR_TEST);
+      gl.scissor(0, 0, width, height);
+      gl.clearColor(BACKGROUND[0], BACKGROUND[1], BACKGROUND[2], 1);
+      gl.clear(gl.COLOR_BUFFER_BIT | gl.DEPTH_BUFFER_BIT);
+      gl.disable(gl.SCISSOR_TEST);
       body.draw(viewProjection, LIGHT);
       if (k % 100 === 99) {
         const e = gl.getError();
