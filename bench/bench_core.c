@@ -336,7 +336,7 @@ static void run_bvh_parse(void *context)
         return;
     }
     benchmark_sink = benchmark_sink + (double)clip->frame_count +
-                     (clip->frame_count ? clip->local_rotations[0] : 0.0);
+                     (clip->frame_count ? clip->motion[0] : 0.0);
     bvh_clip_free(clip);
 }
 

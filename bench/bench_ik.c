@@ -152,8 +152,7 @@ static void bench_case(const chain_case *cc, double fk_us)
     double *reachable = malloc(TARGETS * 3 * sizeof *reachable);
     double *unreachable = malloc(TARGETS * 3 * sizeof *unreachable);
     /* the starting pose: the clip's first frame */
-    memcpy(rotations, clip->local_rotations, joints * 4 * sizeof *rotations);
-    memcpy(translations, clip->local_translations, joints * 3 * sizeof *translations);
+    bvh_clip_frame_pose(clip, 0, rotations, translations);
     ik_chain *chain;
     bvhd_error err = {0};
     ik_chain_new(clip, cc->start, cc->end, &chain, &err);
@@ -206,17 +205,20 @@ static double fk_time(const bvh_clip *clip)
     size_t joints = (size_t)clip->joint_count;
     double *positions = malloc(joints * 3 * sizeof *positions);
     double *orientations = malloc(joints * 4 * sizeof *orientations);
+    double *local = malloc(joints * 7 * sizeof *local);
+    bvh_clip_frame_pose(clip, 0, local, local + 4 * joints); /* frame 0's local pose */
     double best = INFINITY, sink = 0;
     for (int pass = 0; pass < 5; pass++) {
         double t0 = now_us();
         for (int i = 0; i < 20000; i++) {
-            fk_pose(clip, clip->local_rotations, clip->local_translations, positions, orientations);
+            fk_pose(clip, local, local + 4 * joints, positions, orientations);
             sink += positions[3 * (joints - 1)];
         }
         double us = (now_us() - t0) / 20000;
         if (us < best)
             best = us;
     }
+    free(local);
     free(positions);
     free(orientations);
     return sink == 12345.678 ? best + 1 : best;

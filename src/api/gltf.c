@@ -15,6 +15,7 @@
 #include "api/le_bytes.h"
 #include "api/version.h"
 #include "core/fk.h"
+#include "core/quat.h"
 
 enum {
     GL_FLOAT = 5126,
@@ -97,8 +98,10 @@ static int plan(const bvh_clip *clip, layout *l, bvhd_error *err)
  * the binary data
  * ====================================================================== */
 
+/* scratch: 18 doubles per joint (one frame's local pose, 7, and each
+ * joint's previous written rotation, 4, beyond the rest's 7). */
 static void fill_buffer(const bvh_clip *clip, const layout *l, double scale,
-                        const double *rest_positions, unsigned char *bin)
+                        const double *rest_positions, double *scratch, unsigned char *bin)
 {
     int joints = clip->joint_count;
     for (int k = 0; k < clip->frame_count; k++)
@@ -117,32 +120,37 @@ static void fill_buffer(const bvh_clip *clip, const layout *l, double scale,
         }
     }
 
+    /* one track per joint, frames back to back: the rotations of every
+     * joint but End Sites, the translations of joints with position
+     * channels, each in joint order; filled one frame at a time */
     size_t frames = (size_t)clip->frame_count;
-    unsigned char *rotation = bin + l->rotations_offset;
-    unsigned char *translation = bin + l->translations_offset;
-    for (int j = 0; j < joints; j++) {
-        const bvh_joint *joint = &clip->joints[j];
-        if (!joint->end_site) {
-            double previous[4] = {0, 0, 0, 1};
-            for (size_t k = 0; k < frames; k++) {
-                const double *q = clip->local_rotations + (k * (size_t)joints + (size_t)j) * 4;
+    double *local_rotations = scratch, *local_translations = scratch + 4 * (size_t)joints;
+    double *previous = scratch + 7 * (size_t)joints;
+    for (int j = 0; j < joints; j++)
+        quat_identity(previous + 4 * j);
+    for (size_t k = 0; k < frames; k++) {
+        bvh_clip_frame_pose(clip, (int)k, local_rotations, local_translations);
+        size_t rotated = 0, translated = 0;
+        for (int j = 0; j < joints; j++) {
+            const bvh_joint *joint = &clip->joints[j];
+            if (!joint->end_site) {
+                unsigned char *rotation = bin + l->rotations_offset + 16 * (rotated++ * frames + k);
+                const double *q = local_rotations + 4 * j;
+                double *last = previous + 4 * j;
                 double n = sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]);
-                double dot = q[0] * previous[0] + q[1] * previous[1] + q[2] * previous[2] +
-                             q[3] * previous[3];
+                double dot = q[0] * last[0] + q[1] * last[1] + q[2] * last[2] + q[3] * last[3];
                 double sign = dot < 0 ? -1.0 : 1.0; /* q and -q: the same rotation */
                 for (int c = 0; c < 4; c++) {
-                    previous[c] = sign * q[c] / n;
-                    le_put_f32(rotation + 4 * c, previous[c]);
+                    last[c] = sign * q[c] / n;
+                    le_put_f32(rotation + 4 * c, last[c]);
                 }
-                rotation += 16;
             }
-        }
-        if (has_position_channel(joint)) {
-            for (size_t k = 0; k < frames; k++) {
-                const double *t = clip->local_translations + (k * (size_t)joints + (size_t)j) * 3;
+            if (has_position_channel(joint)) {
+                unsigned char *translation =
+                    bin + l->translations_offset + 12 * (translated++ * frames + k);
+                const double *t = local_translations + 3 * j;
                 for (int c = 0; c < 3; c++)
                     le_put_f32(translation + 4 * c, t[c] * scale);
-                translation += 12;
             }
         }
     }
@@ -391,7 +399,7 @@ int gltf_write(const bvh_clip *clip, const gltf_options *options, unsigned char 
     if (rc)
         return rc;
     size_t joints = (size_t)clip->joint_count;
-    double *rest = malloc(joints * 7 * sizeof *rest);
+    double *rest = malloc(joints * (7 + 11) * sizeof *rest);
     unsigned char *bin = malloc(l.total);
     if (rest == NULL || bin == NULL) {
         free(rest);
@@ -399,7 +407,7 @@ int gltf_write(const bvh_clip *clip, const gltf_options *options, unsigned char 
         return bvhd_error_set(err, BVHD_E_NOMEM, 0, 0, "out of memory");
     }
     fk_rest(clip, rest, rest + joints * 3);
-    fill_buffer(clip, &l, scale, rest, bin);
+    fill_buffer(clip, &l, scale, rest, rest + joints * 7, bin);
     free(rest);
 
     json_t *document = document_new(clip, options, scale, &l, bin);

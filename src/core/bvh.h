@@ -2,8 +2,10 @@
  *
  * A clip is a skeleton (joints in file order, so every parent index is
  * smaller than its child's) plus MOTION rows of channel values exactly as
- * the file holds them, plus per-frame local rotations and translations
- * derived from those rows once, at load time, for fast FK.
+ * the file holds them. The rows are the clip's only per-frame data: local
+ * poses are derived from a row when they are needed (bvh_clip_frame_pose,
+ * fk_frame, fk_frames, sample_pose), so a clip's memory is its channel data
+ * and the writer's round trip is exact.
  *
  * Frames and units: a joint's offset and position channels are in the
  * clip's own length unit (often centimetres), in the parent's local frame.
@@ -48,9 +50,6 @@ typedef struct {
     int frame_count;            /* complete rows loaded */
     double frame_time_s;        /* seconds per frame, > 0 */
     double *motion;             /* owned, frame_count × channel_count values */
-    /* Derived by bvh_clip_derive(): frame_count × joint_count entries each. */
-    double *local_rotations;    /* [x, y, z, w] of each joint in its parent */
-    double *local_translations; /* L_i: position channels where present, else OFFSET */
     int warning_count;
     char **warnings;            /* owned, "line N: message" texts */
 } bvh_clip;
@@ -80,19 +79,22 @@ void bvh_clip_free(bvh_clip *clip);
 
 /* Make a clip of a given skeleton with frame_count zeroed MOTION rows.
  * `joints` is copied (names duplicated, channel_base recomputed). The caller
- * fills clip->motion and then calls bvh_clip_derive(). */
+ * fills clip->motion (and may call bvh_clip_derive()). */
 int bvh_clip_new(const bvh_joint *joints, int joint_count, int frame_count,
                  double frame_time_s, bvh_clip **clip_out, bvhd_error *err);
 
-/* Recompute local_rotations and local_translations from motion. Call after
- * changing motion. Returns 0 or BVHD_E_NOMEM. */
+/* The step that follows filling or changing motion. The clip keeps no
+ * per-frame data besides motion (local poses are computed from it on
+ * demand), so there is nothing to recompute and this returns 0; it stays so
+ * that code building clips states where motion is final. */
 int bvh_clip_derive(bvh_clip *clip, bvhd_error *err);
 
 /* The local pose of one MOTION frame: joint_count rotations [x, y, z, w]
- * and joint_count translations (L_i) into caller buffers. This is the one
- * way code outside the clip model reads per-frame local poses, so the clip
- * may store them however it likes. Returns 0, or BVHD_E_RANGE for a frame
- * outside 0..frame_count-1 (nothing written). */
+ * and joint_count translations (L_i) into caller buffers, computed from the
+ * frame's MOTION row (bvh_channels_to_pose). This is the one way code
+ * outside the clip model reads per-frame local poses. No allocation.
+ * Returns 0, or BVHD_E_RANGE for a frame outside 0..frame_count-1 (nothing
+ * written). */
 int bvh_clip_frame_pose(const bvh_clip *clip, int frame, double *local_rotations,
                         double *local_translations);
 

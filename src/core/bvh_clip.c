@@ -1,4 +1,4 @@
-/* bvh_clip.c - clip lifetime, derived per-frame data, channel <-> pose. */
+/* bvh_clip.c - clip lifetime, local poses from MOTION rows, channel <-> pose. */
 #include "bvh.h"
 
 #include <math.h>
@@ -9,6 +9,7 @@
 #include <string.h>
 
 #include "bulk.h"
+#include "clip_local.h"
 #include "fk.h"
 #include "names.h"
 #include "quat.h"
@@ -21,8 +22,6 @@ void bvh_clip_free(bvh_clip *clip)
         free(clip->joints[i].name);
     free(clip->joints);
     free(clip->motion);
-    free(clip->local_rotations);
-    free(clip->local_translations);
     for (int i = 0; i < clip->warning_count; i++)
         free(clip->warnings[i]);
     free(clip->warnings);
@@ -132,44 +131,14 @@ const char *bvh_channel_name(bvh_channel channel)
     return (unsigned)channel < 6 ? names[channel] : "?";
 }
 
-/* ---- one joint's channels ------------------------------------------------ */
-
-/* Local rotation and translation of joint j from its values in `row`. */
-static inline void joint_from_channels(const bvh_joint *joint, const double *row,
-                                       double rotation[4], double translation[3])
-{
-    quat_identity(rotation);
-    vec3_copy(translation, joint->offset);
-    const double *values = row + joint->channel_base;
-    for (int c = 0; c < joint->channel_count; c++) {
-        int channel = joint->channels[c];
-        if (channel < 3) {
-            translation[channel] = values[c];
-        } else {
-            /* rotation · (s·axis, c), written out for a single-axis factor */
-            double half = 0.5 * values[c] * BVHD_DEG_TO_RAD;
-            double s = sin(half), k = cos(half);
-            double x = rotation[0], y = rotation[1], z = rotation[2], w = rotation[3];
-            if (channel == BVH_XROTATION) {
-                rotation[0] = w * s + x * k; rotation[1] = y * k + z * s;
-                rotation[2] = z * k - y * s; rotation[3] = w * k - x * s;
-            } else if (channel == BVH_YROTATION) {
-                rotation[0] = x * k - z * s; rotation[1] = w * s + y * k;
-                rotation[2] = x * s + z * k; rotation[3] = w * k - y * s;
-            } else {
-                rotation[0] = x * k + y * s; rotation[1] = y * k - x * s;
-                rotation[2] = w * s + z * k; rotation[3] = w * k - z * s;
-            }
-        }
-    }
-}
+/* ---- local poses from MOTION rows ----------------------------------------- */
 
 void bvh_channels_to_pose(const bvh_clip *clip, const double *row,
                           double *local_rotations, double *local_translations)
 {
     for (int j = 0; j < clip->joint_count; j++)
-        joint_from_channels(&clip->joints[j], row, local_rotations + 4 * j,
-                            local_translations + 3 * j);
+        clip_joint_local(&clip->joints[j], row, local_rotations + 4 * j,
+                         local_translations + 3 * j);
 }
 
 int bvh_clip_frame_pose(const bvh_clip *clip, int frame, double *local_rotations,
@@ -177,33 +146,15 @@ int bvh_clip_frame_pose(const bvh_clip *clip, int frame, double *local_rotations
 {
     if (frame < 0 || frame >= clip->frame_count)
         return BVHD_E_RANGE;
-    size_t joints = (size_t)clip->joint_count, base = (size_t)frame * joints;
-    memcpy(local_rotations, clip->local_rotations + 4 * base, joints * 4 * sizeof(double));
-    memcpy(local_translations, clip->local_translations + 3 * base, joints * 3 * sizeof(double));
+    bvh_channels_to_pose(clip, clip->motion + (size_t)frame * (size_t)clip->channel_count,
+                         local_rotations, local_translations);
     return 0;
 }
 
 int bvh_clip_derive(bvh_clip *clip, bvhd_error *err)
 {
-    size_t entries = (size_t)clip->frame_count * (size_t)clip->joint_count;
-    if (entries == 0)
-        entries = 1;
-    double *rotations = bulk_alloc(entries * 4 * sizeof *rotations);
-    double *translations = bulk_alloc(entries * 3 * sizeof *translations);
-    if (rotations == NULL || translations == NULL) {
-        free(rotations);
-        free(translations);
-        return bvhd_error_set(err, BVHD_E_NOMEM, 0, 0, "out of memory");
-    }
-    for (int f = 0; f < clip->frame_count; f++) {
-        const double *row = clip->motion + (size_t)f * (size_t)clip->channel_count;
-        size_t base = (size_t)f * (size_t)clip->joint_count;
-        bvh_channels_to_pose(clip, row, rotations + 4 * base, translations + 3 * base);
-    }
-    free(clip->local_rotations);
-    free(clip->local_translations);
-    clip->local_rotations = rotations;
-    clip->local_translations = translations;
+    (void)clip;
+    (void)err;
     return 0;
 }
 

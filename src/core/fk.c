@@ -1,6 +1,8 @@
-/* fk.c - forward kinematics. */
+/* fk.c - forward kinematics: per pose (scalar) and whole clip (fk_block). */
 #include "fk.h"
 
+#include "clip_local.h"
+#include "fk_block.h"
 #include "quat.h"
 
 void fk_pose(const bvh_clip *clip, const double *local_rotations,
@@ -62,13 +64,37 @@ void fk_rest_rotated(const bvh_clip *clip, const double *rest_rotations, double 
     }
 }
 
+/* FK of one MOTION row: each joint's local pose (clip_local.h) and its
+ * global one in the same pass, so nothing is stored in between. */
+static void fk_row(const bvh_clip *clip, const double *row, double *positions,
+                   double *orientations)
+{
+    const bvh_joint *joints = clip->joints;
+    for (int j = 0; j < clip->joint_count; j++) {
+        double r[4], l[3];
+        clip_joint_local(&joints[j], row, r, l);
+        double *p = positions + 3 * j;
+        double *q = orientations + 4 * j;
+        int parent = joints[j].parent;
+        if (parent < 0) {
+            vec3_copy(p, l);
+            quat_copy(q, r);
+        } else {
+            const double *parent_q = orientations + 4 * parent;
+            double rotated[3];
+            quat_rotate(rotated, parent_q, l);
+            vec3_add(p, positions + 3 * parent, rotated);
+            quat_mul(q, parent_q, r);
+        }
+    }
+}
+
 int fk_frame(const bvh_clip *clip, int frame, double *positions, double *orientations)
 {
     if (frame < 0 || frame >= clip->frame_count)
         return BVHD_E_RANGE;
-    size_t base = (size_t)frame * (size_t)clip->joint_count;
-    fk_pose(clip, clip->local_rotations + 4 * base, clip->local_translations + 3 * base,
-            positions, orientations);
+    fk_row(clip, clip->motion + (size_t)frame * (size_t)clip->channel_count, positions,
+           orientations);
     return 0;
 }
 
@@ -81,17 +107,48 @@ int fk_range_count(const bvh_clip *clip, int first, int end, int step)
     return (end - first - 1) / step + 1;
 }
 
-int fk_frames(const bvh_clip *clip, int first, int end, int step,
-              double *positions, double *orientations)
+int fk_path_available(fk_path path)
+{
+    return path != FK_PATH_AVX2 || fk_block_avx2_available();
+}
+
+fk_path fk_path_auto(void)
+{
+    return fk_block_avx2_available() ? FK_PATH_AVX2 : FK_PATH_SCALAR;
+}
+
+const char *fk_path_name(fk_path path)
+{
+    if (path == FK_PATH_AUTO)
+        path = fk_path_auto();
+    return path == FK_PATH_AVX2 ? "avx2" : "scalar";
+}
+
+int fk_frames_on(fk_path path, const bvh_clip *clip, int first, int end, int step,
+                 double *positions, double *orientations)
 {
     int count = fk_range_count(clip, first, end, step);
     if (count < 0)
         return count;
     size_t joints = (size_t)clip->joint_count;
-    for (int k = 0; k < count; k++) {
-        int frame = first + k * step;
-        fk_frame(clip, frame, positions + (size_t)k * joints * 3,
-                 orientations + (size_t)k * joints * 4);
+    int done = 0;
+    if (path == FK_PATH_AUTO)
+        path = fk_path_auto();
+    if (path == FK_PATH_AVX2 && fk_block_avx2_available() && count >= FK_BLOCK_FRAMES) {
+        int depth = fk_block_max_depth(clip);
+        if (depth >= 0 && depth < FK_BLOCK_MAX_DEPTH) {
+            done = count - count % FK_BLOCK_FRAMES;
+            fk_block_avx2(clip, first, done, step, positions, orientations);
+        }
     }
+    for (int k = done; k < count; k++)
+        fk_frame(clip, first + k * step, positions + (size_t)k * joints * 3,
+                 orientations + (size_t)k * joints * 4);
     return count;
+}
+
+int fk_frames(const bvh_clip *clip, int first, int end, int step,
+              double *positions, double *orientations)
+{
+    return fk_frames_on(FK_PATH_AUTO, clip, first, end, step, positions, orientations);
 }

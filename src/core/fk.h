@@ -31,16 +31,42 @@ void fk_rest(const bvh_clip *clip, double *positions, double *orientations);
 void fk_rest_rotated(const bvh_clip *clip, const double *rest_rotations, double *positions,
                      double *orientations);
 
-/* FK of frame `frame` (0-based). Returns 0, or BVHD_E_RANGE for a frame
- * outside [0, frame_count). */
+/* FK of frame `frame` (0-based), its local pose computed from the frame's
+ * MOTION row on the way (scalar, no allocation). Returns 0, or
+ * BVHD_E_RANGE for a frame outside [0, frame_count). */
 int fk_frame(const bvh_clip *clip, int frame, double *positions, double *orientations);
 
 /* FK of frames first, first + step, ... while < end, written back to back
  * (frame k at positions + k·joint_count·3). Returns the number of frames
  * written, or BVHD_E_RANGE when first/end/step do not describe a range in
- * the clip (step must be >= 1; an empty range writes 0 frames). */
+ * the clip (step must be >= 1; an empty range writes 0 frames).
+ *
+ * This is the whole-clip path: four frames at a time, structure-of-arrays
+ * across frames, with AVX2 when the CPU has it (chosen at run time, see
+ * fk_path), and its results are bit-identical to fk_frame's on every path.
+ * It is pure and reentrant: to use several cores, call it from several
+ * threads on disjoint frame ranges and output slices (cmd_fk does). */
 int fk_frames(const bvh_clip *clip, int first, int end, int step,
               double *positions, double *orientations);
+
+/* Which implementation fk_frames_on runs. */
+typedef enum {
+    FK_PATH_AUTO = 0, /* the fastest this CPU has (what fk_frames uses) */
+    FK_PATH_SCALAR,   /* one frame at a time, fk_frame's code */
+    FK_PATH_AVX2      /* four frames per AVX2 vector */
+} fk_path;
+
+/* True when `path` can run on this CPU (AUTO and SCALAR always can). */
+int fk_path_available(fk_path path);
+
+/* The path AUTO resolves to here, and a name for it ("avx2", "scalar"). */
+fk_path fk_path_auto(void);
+const char *fk_path_name(fk_path path);
+
+/* fk_frames on a chosen path (for tests and benchmarks): the same contract
+ * and the same results. A path the CPU lacks runs the scalar code. */
+int fk_frames_on(fk_path path, const bvh_clip *clip, int first, int end, int step,
+                 double *positions, double *orientations);
 
 /* Number of frames fk_frames writes for a range, or BVHD_E_RANGE. */
 int fk_range_count(const bvh_clip *clip, int first, int end, int step);

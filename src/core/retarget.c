@@ -6,6 +6,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "clip_local.h"
 #include "fk.h"
 #include "quat.h"
 
@@ -28,7 +29,8 @@ static void zero_pose_position(const bvh_clip *clip, int joint, double position[
         vec3_add(position, position, clip->joints[j].offset);
 }
 
-const double *retarget_rest_pick(const bvh_clip *clip, const humanoid_map *map)
+const double *retarget_rest_pick(const bvh_clip *clip, const humanoid_map *map,
+                                 double *frame0_rotations)
 {
     if (!map->humanoid || clip->frame_count == 0)
         return NULL;
@@ -43,8 +45,15 @@ const double *retarget_rest_pick(const bvh_clip *clip, const humanoid_map *map)
         zero_pose_position(clip, map->joint[legs[side][0]], top);
         zero_pose_position(clip, map->joint[legs[side][1]], bottom);
         vec3_sub(leg, bottom, top);
-        if (angle_between(torso, leg) < 120.0)
-            return clip->local_rotations; /* the zero pose does not stand: frame 0 */
+        if (angle_between(torso, leg) < 120.0) {
+            /* the zero pose does not stand: frame 0 */
+            for (int j = 0; j < clip->joint_count; j++) {
+                double translation[3];
+                clip_joint_local(&clip->joints[j], clip->motion, frame0_rotations + 4 * j,
+                                 translation);
+            }
+            return frame0_rotations;
+        }
     }
     return NULL;
 }
@@ -164,15 +173,17 @@ int retarget_plan_build(const bvh_clip *source, const humanoid_map *source_map,
 
 /* Scratch layout, in doubles. */
 typedef struct {
-    size_t source_globals, source_positions, source_orientations, target_rotations,
-        target_translations, target_globals, total;
+    size_t source_rotations, source_translations, source_globals, source_positions,
+        source_orientations, target_rotations, target_translations, target_globals, total;
 } scratch_layout;
 
 static scratch_layout layout_of(const retarget_plan *plan)
 {
     size_t js = (size_t)plan->source->joint_count, jt = (size_t)plan->target->joint_count;
     scratch_layout l;
-    l.source_globals = 0;
+    l.source_rotations = 0;
+    l.source_translations = l.source_rotations + 4 * js;
+    l.source_globals = l.source_translations + 3 * js;
     l.source_positions = l.source_globals + 4 * js;
     l.source_orientations = l.source_positions + 3 * js;
     l.target_rotations = l.source_orientations + 4 * js;
@@ -191,8 +202,9 @@ void retarget_frame(const retarget_plan *plan, int frame, double *row_out, doubl
 {
     const bvh_clip *source = plan->source, *target = plan->target;
     scratch_layout l = layout_of(plan);
-    size_t js = (size_t)source->joint_count;
-    const double *local = source->local_rotations + (size_t)frame * js * 4;
+    double *local = scratch + l.source_rotations;
+    double *local_translations = scratch + l.source_translations;
+    bvh_clip_frame_pose(source, frame, local, local_translations);
     double normalised[HUMANOID_BONE_COUNT][4], global[HUMANOID_BONE_COUNT][4];
     humanoid_normalise(source, &plan->source_map, &plan->source_rest, local, &normalised[0][0],
                        scratch + l.source_globals);
@@ -242,7 +254,7 @@ void retarget_frame(const retarget_plan *plan, int frame, double *row_out, doubl
         vec3_copy(translations + 3 * j, target->joints[j].offset);
     /* 4. the hips: P_t = R · s · P_s */
     if (plan->translating_joint >= 0) {
-        fk_pose(source, local, source->local_translations + (size_t)frame * js * 3,
+        fk_pose(source, local, local_translations,
                 scratch + l.source_positions, scratch + l.source_orientations);
         const double *hips = scratch + l.source_positions + 3 * plan->source_map.joint[HUMANOID_HIPS];
         double wanted[3], moved[3], inverse[4];
@@ -301,8 +313,15 @@ int retarget_new(const bvh_clip *source, const humanoid_override *source_overrid
     retarget_plan *plan = malloc(sizeof *plan);
     if (plan == NULL)
         return bvhd_error_set(err, BVHD_E_NOMEM, 0, 0, "out of memory");
-    const double *source_rest = retarget_rest_pick(source, &source_map);
-    const double *target_rest = retarget_rest_pick(target, &target_map);
+    double *frame0 = malloc(4 * (size_t)(source->joint_count + target->joint_count) *
+                            sizeof *frame0);
+    if (frame0 == NULL) {
+        free(plan);
+        return bvhd_error_set(err, BVHD_E_NOMEM, 0, 0, "out of memory");
+    }
+    const double *source_rest = retarget_rest_pick(source, &source_map, frame0);
+    const double *target_rest =
+        retarget_rest_pick(target, &target_map, frame0 + 4 * (size_t)source->joint_count);
     rc = retarget_plan_build(source, &source_map, source_rest, target, &target_map, target_rest,
                              plan, err);
     if (!rc)
@@ -312,6 +331,7 @@ int retarget_new(const bvh_clip *source, const humanoid_override *source_overrid
         summary->source_rest_frame0 = source_rest != NULL;
         summary->target_rest_frame0 = target_rest != NULL;
     }
+    free(frame0);
     free(plan);
     return rc;
 }

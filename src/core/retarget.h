@@ -78,9 +78,10 @@ typedef struct {
 } retarget_plan;
 
 /* The rest pose humanoid_rest_build should use for `clip` (see the top of
- * this file): NULL for the zero pose, or frame 0's local rotations
- * (clip->local_rotations, owned by the clip). */
-const double *retarget_rest_pick(const bvh_clip *clip, const humanoid_map *map);
+ * this file): NULL for the zero pose, or frame 0's local rotations, written
+ * into `frame0_rotations` (caller-owned, joint_count × 4) and returned. */
+const double *retarget_rest_pick(const bvh_clip *clip, const humanoid_map *map,
+                                 double *frame0_rotations);
 
 /* Prepare a retargeting of `source` onto `target` with their maps (from
  * humanoid_map_build) and rest local rotations (joint_count × 4 each, NULL
@@ -108,7 +109,7 @@ size_t retarget_scratch_doubles(const retarget_plan *plan);
 void retarget_frame(const retarget_plan *plan, int frame, double *row_out, double *scratch);
 
 /* The whole clip: a new clip with the target's joints and the source's
- * frames and frame time, derived (bvh_clip_derive) and ready for
+ * frames and frame time, ready for
  * bvh_write. Returns 0 or BVHD_E_NOMEM; *clip_out is NULL on failure. */
 int retarget_clip_new(const retarget_plan *plan, bvh_clip **clip_out, bvhd_error *err);
 

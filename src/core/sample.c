@@ -3,6 +3,7 @@
 
 #include <math.h>
 
+#include "clip_local.h"
 #include "quat.h"
 
 double sample_duration(const bvh_clip *clip)
@@ -51,14 +52,18 @@ int sample_pose(const bvh_clip *clip, double t_s, bool loop, double *local_rotat
     int a = (int)floor(position); /* sample_locate keeps position below frames */
     double w = position - a;
     int b = a + 1 < frames ? a + 1 : loop ? 0 : a;
-    size_t joints = (size_t)clip->joint_count;
-    const double *ra = clip->local_rotations + 4 * joints * (size_t)a;
-    const double *rb = clip->local_rotations + 4 * joints * (size_t)b;
-    const double *ta = clip->local_translations + 3 * joints * (size_t)a;
-    const double *tb = clip->local_translations + 3 * joints * (size_t)b;
-    for (size_t j = 0; j < joints; j++) {
-        quat_slerp(local_rotations + 4 * j, ra + 4 * j, rb + 4 * j, w);
-        vec3_lerp(local_translations + 3 * j, ta + 3 * j, tb + 3 * j, w);
+    /* frame a's local pose straight into the outputs, then each joint of
+     * frame b computed on the spot and blended in: no scratch, no
+     * allocation */
+    const double *row_a = clip->motion + (size_t)a * (size_t)clip->channel_count;
+    const double *row_b = clip->motion + (size_t)b * (size_t)clip->channel_count;
+    bvh_channels_to_pose(clip, row_a, local_rotations, local_translations);
+    for (int j = 0; j < clip->joint_count; j++) {
+        double rb[4], tb[3];
+        clip_joint_local(&clip->joints[j], row_b, rb, tb);
+        double *r = local_rotations + 4 * (size_t)j, *t = local_translations + 3 * (size_t)j;
+        quat_slerp(r, r, rb, w);
+        vec3_lerp(t, t, tb, w);
     }
     if (frame_position)
         *frame_position = position;

@@ -62,17 +62,19 @@ int vmc_pose_plan_build(const bvh_clip *clip, double metres_per_unit, vmc_pose_p
     rc = humanoid_map_require(&plan->map, "clip", err);
     if (rc)
         return rc;
-    const double *rest_rotations = retarget_rest_pick(clip, &plan->map);
-    rc = humanoid_rest_build(clip, &plan->map, rest_rotations, &plan->rest, err);
-    if (rc)
-        return rc;
-    if (!retarget_level_facing(plan->rest.facing, plan->level))
-        return bvhd_error_set(err, BVHD_E_ARGUMENT, 0, 0,
-                              "the rig's left-right direction is vertical: no level facing");
     size_t joints = (size_t)clip->joint_count;
-    double *positions = malloc(joints * 7 * sizeof *positions);
+    double *positions = malloc(joints * 11 * sizeof *positions);
     if (positions == NULL)
         return bvhd_error_set(err, BVHD_E_NOMEM, 0, 0, "out of memory");
+    const double *rest_rotations = retarget_rest_pick(clip, &plan->map, positions + 7 * joints);
+    rc = humanoid_rest_build(clip, &plan->map, rest_rotations, &plan->rest, err);
+    if (!rc && !retarget_level_facing(plan->rest.facing, plan->level))
+        rc = bvhd_error_set(err, BVHD_E_ARGUMENT, 0, 0,
+                            "the rig's left-right direction is vertical: no level facing");
+    if (rc) {
+        free(positions);
+        return rc;
+    }
     fk_rest_rotated(clip, rest_rotations, positions, positions + 3 * joints);
     double low = INFINITY, high = -INFINITY;
     for (size_t j = 0; j < joints; j++) {

@@ -495,13 +495,22 @@ static void test_retarget(void **state)
     /* the half-size skeleton walks half as far and as high: its hips at
      * every frame are the walk's (halved above) */
     bvh_clip *original = support_clip(walk_text);
-    for (int frame = 0; frame < original->frame_count; frame++)
+    size_t joints = (size_t)original->joint_count;
+    assert_int_equal(reloaded->joint_count, original->joint_count);
+    double *pose = malloc(14 * joints * sizeof *pose);
+    assert_non_null(pose);
+    double *got_t = pose + 4 * joints, *want_t = pose + 11 * joints;
+    for (int frame = 0; frame < original->frame_count; frame++) {
+        assert_int_equal(bvh_clip_frame_pose(reloaded, frame, pose, got_t), 0);
+        assert_int_equal(bvh_clip_frame_pose(original, frame, pose + 7 * joints, want_t), 0);
         for (int k = 0; k < 3; k++) {
-            double got = reloaded->local_translations[(size_t)frame * reloaded->joint_count * 3 + k];
-            double want = 0.5 * original->local_translations[(size_t)frame * original->joint_count * 3 + k];
+            double got = got_t[k];
+            double want = 0.5 * want_t[k];
             if (!(fabs(got - want) <= 1e-9 * (1.0 + fabs(want))))
                 fail_msg("frame %d: hips[%d] = %.17g, want %.17g", frame, k, got, want);
         }
+    }
+    free(pose);
     assert_int_equal(made->clip->joint_count, walk->joint_count);
     store_entry_release(made);
     bvh_clip_free(original);

@@ -149,9 +149,7 @@ typedef struct {
 /* One pose of the clip: frame f's locals into r, t. */
 static void frame_pose(const bvh_clip *clip, int f, double *r, double *t)
 {
-    size_t n = (size_t)clip->joint_count;
-    memcpy(r, clip->local_rotations + (size_t)f * n * 4, n * 4 * sizeof(double));
-    memcpy(t, clip->local_translations + (size_t)f * n * 3, n * 3 * sizeof(double));
+    assert_int_equal(bvh_clip_frame_pose(clip, f, r, t), 0);
 }
 
 static ik_plan *plan_for(const bvh_clip *clip, int start, int end, ik_solver solver,

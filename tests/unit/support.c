@@ -233,3 +233,27 @@ bvh_clip *support_load_shared(const char *file)
     free(path);
     return clip;
 }
+
+support_locals support_clip_locals(const bvh_clip *clip)
+{
+    size_t entries = (size_t)clip->frame_count * (size_t)clip->joint_count;
+    support_locals locals;
+    locals.rotations = malloc((entries ? entries : 1) * 4 * sizeof(double));
+    locals.translations = malloc((entries ? entries : 1) * 3 * sizeof(double));
+    assert_non_null(locals.rotations);
+    assert_non_null(locals.translations);
+    for (int f = 0; f < clip->frame_count; f++) {
+        size_t base = (size_t)f * (size_t)clip->joint_count;
+        assert_int_equal(bvh_clip_frame_pose(clip, f, locals.rotations + 4 * base,
+                                             locals.translations + 3 * base), 0);
+    }
+    return locals;
+}
+
+void support_locals_free(support_locals *locals)
+{
+    free(locals->rotations);
+    free(locals->translations);
+    locals->rotations = NULL;
+    locals->translations = NULL;
+}

@@ -101,4 +101,17 @@ double support_random_unit(uint64_t *state);
 /* Uniform in [lo, hi). */
 double support_random_range(uint64_t *state, double lo, double hi);
 
+/* Every frame's local pose (bvh_clip_frame_pose of each frame), laid out
+ * frame after frame: rotations[(f · joint_count + j) · 4 ...] and
+ * translations[(f · joint_count + j) · 3 ...]. The clip keeps only its
+ * MOTION rows, so tests that look at many frames' locals make them here.
+ * Fails the running test when memory runs out. Free with
+ * support_locals_free. */
+typedef struct {
+    double *rotations;
+    double *translations;
+} support_locals;
+support_locals support_clip_locals(const bvh_clip *clip);
+void support_locals_free(support_locals *locals);
+
 #endif

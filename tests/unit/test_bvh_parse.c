@@ -333,12 +333,14 @@ static void test_shared_corpus_quirks(void **state)
     assert_int_equal(clip->joints[0].channel_count, 6);
     assert_memory_equal(clip->joints[0].channels, expected, 6);
     /* the root's translation comes from values 3..5 of each row */
+    support_locals locals = support_clip_locals(clip);
     for (int f = 0; f < clip->frame_count; f++) {
         const double *row = clip->motion + (size_t)f * (size_t)clip->channel_count;
-        const double *t = clip->local_translations + 3 * (size_t)f * (size_t)clip->joint_count;
+        const double *t = locals.translations + 3 * (size_t)f * (size_t)clip->joint_count;
         for (int a = 0; a < 3; a++)
             assert_memory_equal(&t[a], &row[3 + a], sizeof(double));
     }
+    support_locals_free(&locals);
     bvh_clip_free(clip);
 
     /* six channels on every joint, scientific notation in OFFSETs */
@@ -435,8 +437,10 @@ static void test_leaves_top_joint_and_several_roots(void **state)
     assert_true(clip->motion[6 + 5] == 12.0);
     /* Second's translation in frame 1 is its position channels, values
      * 2..4 of the row (Top's two rotations come first): (9, 10, 11) */
-    const double *t = clip->local_translations + 3 * (1 * 5 + 2);
+    support_locals locals = support_clip_locals(clip);
+    const double *t = locals.translations + 3 * (1 * 5 + 2);
     assert_vec3_near(t, 9, 10, 11, 0.0);
+    support_locals_free(&locals);
     bvh_clip_free(clip);
 }
 
@@ -636,19 +640,21 @@ static void test_channel_layouts(void **state)
     /* translations: R keeps its OFFSET; A takes (Xpos, Ypos, Zpos) = (50,
      * 60, 40); B (Zpos, Ypos, Xpos) = (70, 80, 90) gives (90, 80, 70); C
      * and D keep their OFFSETs */
-    const double *t = clip->local_translations;
+    support_locals locals = support_clip_locals(clip);
+    const double *t = locals.translations;
     assert_vec3_near(t + 0, 1, 1, 1, 0.0);
     assert_vec3_near(t + 3, 50, 60, 40, 0.0);
     assert_vec3_near(t + 6, 90, 80, 70, 0.0);
     assert_vec3_near(t + 9, 0, 3, 0, 0.0);
     assert_vec3_near(t + 12, 0, 4, 0, 0.0);
     /* C's rotation is 11 degrees about X: (sin 5.5, 0, 0, cos 5.5) */
-    const double *q = clip->local_rotations + 4 * 3;
+    const double *q = locals.rotations + 4 * 3;
     double half = 5.5 * 3.14159265358979323846 / 180.0;
     assert_near(q[0], sin(half), 1e-15);
     assert_near(q[1], 0.0, 1e-15);
     assert_near(q[2], 0.0, 1e-15);
     assert_near(q[3], cos(half), 1e-15);
+    support_locals_free(&locals);
     bvh_clip_free(clip);
 }
 

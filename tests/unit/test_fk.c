@@ -462,6 +462,106 @@ static void test_fk_accuracy_on_shared_corpus(void **state)
     assert_int_equal(failures, 0);
 }
 
+/* ---- the whole-clip path ------------------------------------------------------- */
+
+/* fk_frames on every path this CPU has gives exactly fk_frame's bits, on a
+ * whole range and on a strided one (first 1, step 3). */
+static int check_paths_identical(const bvh_clip *clip, const char *name, void *context)
+{
+    (void)context;
+    size_t joints = (size_t)clip->joint_count, frames = (size_t)clip->frame_count;
+    double *want_p = malloc((frames ? frames : 1) * joints * 3 * sizeof(double));
+    double *want_q = malloc((frames ? frames : 1) * joints * 4 * sizeof(double));
+    double *got_p = malloc((frames ? frames : 1) * joints * 3 * sizeof(double));
+    double *got_q = malloc((frames ? frames : 1) * joints * 4 * sizeof(double));
+    assert_true(want_p && want_q && got_p && got_q);
+    int failures = 0;
+    const fk_path paths[2] = {FK_PATH_SCALAR, FK_PATH_AVX2};
+    const int firsts[2] = {0, 1}, steps[2] = {1, 3};
+    for (int r = 0; r < 2; r++) {
+        int count = fk_range_count(clip, firsts[r] < clip->frame_count ? firsts[r] : 0,
+                                   clip->frame_count, steps[r]);
+        int first = firsts[r] < clip->frame_count ? firsts[r] : 0;
+        for (int k = 0; k < count; k++)
+            fk_frame(clip, first + k * steps[r], want_p + (size_t)k * joints * 3,
+                     want_q + (size_t)k * joints * 4);
+        for (int p = 0; p < 2; p++) {
+            if (!fk_path_available(paths[p]))
+                continue;
+            memset(got_p, 0, (size_t)count * joints * 3 * sizeof(double));
+            assert_int_equal(fk_frames_on(paths[p], clip, first, clip->frame_count, steps[r],
+                                          got_p, got_q), count);
+            if (memcmp(got_p, want_p, (size_t)count * joints * 3 * sizeof(double)) ||
+                memcmp(got_q, want_q, (size_t)count * joints * 4 * sizeof(double))) {
+                print_message("  %s: fk_frames (%s, step %d) differs from fk_frame\n", name,
+                              fk_path_name(paths[p]), steps[r]);
+                failures = 1;
+            }
+        }
+    }
+    free(want_p);
+    free(want_q);
+    free(got_p);
+    free(got_q);
+    return failures;
+}
+
+static void test_whole_clip_paths_match_fk_frame(void **state)
+{
+    (void)state;
+    print_message("  fk_frames runs %s here\n", fk_path_name(FK_PATH_AUTO));
+    int failures = support_each_shared_clip(check_paths_identical, NULL);
+    if (failures < 0)
+        skip();
+    assert_int_equal(failures, 0);
+}
+
+/* Angles of many turns, ties to even in the whole-degree rounding and
+ * values beyond the vector path's range (redone by the scalar path): the
+ * same bits on every path, and the rotation of the angle reduced modulo
+ * 360 (fmod is exact) by the independent implementation. */
+static const char MANY_TURNS[] =
+    "HIERARCHY\n"
+    "ROOT A\n{\n  OFFSET 0 0 0\n  CHANNELS 3 Zrotation Xrotation Yrotation\n"
+    "  JOINT B\n  {\n    OFFSET 0 10 0\n    CHANNELS 3 Xrotation Yrotation Zrotation\n"
+    "    End Site\n    {\n      OFFSET 3 4 5\n    }\n  }\n}\n"
+    "MOTION\nFrames: 9\nFrame Time: 0.1\n"
+    "0 180 -180 359.5 720.25 -1234.56\n"
+    "1 3 -1 0.5 -0.5 1.5\n"
+    "1000000000.5 -999999999.25 7200000.75 45 -45 90\n"
+    "3e12 -7.25e13 1e15 10 20 30\n"
+    "-179.99999 179.99999 539.999 -900.5 12345.678 -0.0\n"
+    "2.5 -2.5 3.5 -3.5 4.5 -4.5\n"
+    "1e300 -1e300 5e15 1 2 3\n"
+    "358 -358 719 -719 721 -721\n"
+    "30 60 90 120 150 210\n";
+
+static void test_angles_of_many_turns(void **state)
+{
+    (void)state;
+    bvh_clip *clip = support_parse_text(MANY_TURNS);
+    enum { F = 9, J = 3 };
+    assert_int_equal(clip->frame_count, F);
+    double want_p[F * J * 3], want_q[F * J * 4], got_p[F * J * 3], got_q[F * J * 4];
+    for (int f = 0; f < F; f++)
+        fk_frame(clip, f, want_p + f * J * 3, want_q + f * J * 4);
+    const fk_path paths[3] = {FK_PATH_AUTO, FK_PATH_SCALAR, FK_PATH_AVX2};
+    for (int p = 0; p < 3; p++) {
+        assert_int_equal(fk_frames_on(paths[p], clip, 0, F, 1, got_p, got_q), F);
+        assert_memory_equal(got_p, want_p, sizeof want_p);
+        assert_memory_equal(got_q, want_q, sizeof want_q);
+    }
+    double row[6], ref_p[J * 3], ref_r[J * 9];
+    for (int f = 0; f < F; f++) {
+        for (int c = 0; c < 6; c++)
+            row[c] = fmod(clip->motion[f * 6 + c], 360.0);
+        reference_fk(clip, row, ref_p, ref_r);
+        for (int i = 0; i < J * 3; i++)
+            assert_near(want_p[f * J * 3 + i], ref_p[i], TIGHT * 20);
+    }
+    bvh_clip_free(clip);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -473,6 +573,8 @@ int main(void)
         cmocka_unit_test(test_frame_ranges),
         cmocka_unit_test(test_fk_matches_reference_on_chain),
         cmocka_unit_test(test_fk_accuracy_on_shared_corpus),
+        cmocka_unit_test(test_whole_clip_paths_match_fk_frame),
+        cmocka_unit_test(test_angles_of_many_turns),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

@@ -320,12 +320,14 @@ static void test_tpose_rig_normalises_to_identity(void **state)
     assert_true(quat_angle_deg(rest.facing, identity) < 1e-9);
     double *scratch = malloc(sizeof(double) * 4 * (size_t)clip->joint_count);
     double normalised[HUMANOID_BONE_COUNT * 4];
-    humanoid_normalise(clip, &map, &rest, clip->local_rotations, normalised, scratch);
+    support_locals locals = support_clip_locals(clip);
+    humanoid_normalise(clip, &map, &rest, locals.rotations, normalised, scratch);
     for (int b = 0; b < HUMANOID_BONE_COUNT; b++)
         if (quat_angle_deg(normalised + 4 * b, identity) > 1e-9)
             fail_msg("%s: %g degrees from identity", humanoid_bone_get(b)->name,
                      quat_angle_deg(normalised + 4 * b, identity));
     free(scratch);
+    support_locals_free(&locals);
     bvh_clip_free(clip);
 }
 
@@ -342,7 +344,8 @@ static void test_apose_gives_back_the_arm_rotation(void **state)
     build(clip, &map, &rest);
     double *scratch = malloc(sizeof(double) * 4 * (size_t)clip->joint_count);
     double normalised[HUMANOID_BONE_COUNT * 4];
-    humanoid_normalise(clip, &map, &rest, clip->local_rotations, normalised, scratch);
+    support_locals locals = support_clip_locals(clip);
+    humanoid_normalise(clip, &map, &rest, locals.rotations, normalised, scratch);
     double identity[4] = {0, 0, 0, 1};
     for (int b = 0; b < HUMANOID_BONE_COUNT; b++) {
         const double *want = b == HUMANOID_LEFT_UPPER_ARM    ? o.arm_rotation_left
@@ -359,7 +362,7 @@ static void test_apose_gives_back_the_arm_rotation(void **state)
     double *local = malloc(sizeof(double) * 4 * (size_t)clip->joint_count);
     double *positions = malloc(sizeof(double) * 3 * (size_t)clip->joint_count);
     humanoid_denormalise(clip, &map, &rest, tpose, NULL, local, scratch);
-    fk_pose(clip, local, clip->local_translations, positions, scratch);
+    fk_pose(clip, local, locals.translations, positions, scratch);
     double d[3];
     vec3_sub(d, positions + 3 * map.joint[HUMANOID_LEFT_HAND], positions + 3 * map.joint[HUMANOID_LEFT_UPPER_ARM]);
     double x[3] = {1, 0, 0};
@@ -367,6 +370,7 @@ static void test_apose_gives_back_the_arm_rotation(void **state)
     free(positions);
     free(local);
     free(scratch);
+    support_locals_free(&locals);
     bvh_clip_free(clip);
 }
 
@@ -599,7 +603,8 @@ static int check_corpus_clip(const bvh_clip *clip, const char *name, void *conte
     double roundtrip = 0.0;
     double normalised[HUMANOID_BONE_COUNT * 4];
     for (int f = 0; f < clip->frame_count; f++) {
-        const double *frame = clip->local_rotations + (size_t)f * 4 * (size_t)n;
+        double *frame = local;
+        assert_int_equal(bvh_clip_frame_pose(clip, f, frame, translations), 0);
         humanoid_normalise(clip, &map, &rest, frame, normalised, scratch);
         humanoid_denormalise(clip, &map, &rest, normalised, frame, back, scratch);
         for (int k = 0; k < 4 * n; k++)

@@ -342,6 +342,7 @@ static void test_fill_writes_channel_values(void **state)
     bvhd_error err = {0};
     assert_int_equal(keyframe_fill(clip, &job, &err), 0);
     assert_int_equal(clip->channel_count, 9);
+    double frame_rotations[4 * 3], frame_translations[3 * 3];
     for (int f = 0; f < 11; f++) {
         const double *row = clip->motion + 9 * f;
         double t = f * 0.1;
@@ -356,7 +357,8 @@ static void test_fill_writes_channel_values(void **state)
         assert_near(row[7], 20.0, 1e-9);
         assert_near(row[8], 30.0, 1e-9);
         /* the derived data follow the rows */
-        assert_same_rotation(clip->local_rotations + 4 * (3 * f + 1), rotations, 1e-12);
+        assert_int_equal(bvh_clip_frame_pose(clip, f, frame_rotations, frame_translations), 0);
+        assert_same_rotation(frame_rotations + 4 * 1, rotations, 1e-12);
     }
     /* a bad job leaves the error and fills nothing */
     double unsorted[2] = {1.0, 0.5};
@@ -381,7 +383,9 @@ static void test_round_motion(void **state)
         assert_false(clip->motion[i] == 0.0 && signbit(clip->motion[i])); /* no "-0" */
     }
     /* derived data were recomputed: the root translation is the rounded row */
-    assert_vec3_near(clip->local_translations, 1.2346, 0.0, 92.8, 0.0);
+    double frame_rotations[4 * 3], frame_translations[3 * 3];
+    assert_int_equal(bvh_clip_frame_pose(clip, 0, frame_rotations, frame_translations), 0);
+    assert_vec3_near(frame_translations, 1.2346, 0.0, 92.8, 0.0);
     assert_int_equal(keyframe_round_motion(clip, 16, &err), BVHD_E_ARGUMENT);
     assert_int_equal(keyframe_round_motion(clip, -1, NULL), BVHD_E_ARGUMENT);
     bvh_clip_free(clip);

@@ -257,8 +257,10 @@ static void check_pair(const pair_case *c)
         skip();
     bvh_clip *onto = support_load_shared(c->onto_file);
     rig a = rig_of(walk, NULL), b = rig_of(onto, NULL);
-    a.rest = retarget_rest_pick(walk, &a.map);
-    b.rest = retarget_rest_pick(onto, &b.map);
+    double *frame0 = malloc(4 * (size_t)(walk->joint_count + onto->joint_count) * sizeof *frame0);
+    assert_non_null(frame0);
+    a.rest = retarget_rest_pick(walk, &a.map, frame0);
+    b.rest = retarget_rest_pick(onto, &b.map, frame0 + 4 * (size_t)walk->joint_count);
     assert_null(a.rest); /* the CMU zero pose is a T-pose */
     assert_true((b.rest != NULL) == c->rest_is_frame0);
     retarget_plan *plan = malloc(sizeof *plan), *back_plan = malloc(sizeof *back_plan);
@@ -304,6 +306,7 @@ static void check_pair(const pair_case *c)
     double trip = compare_limbs(label, &a, pa2, &ab, pb, frames);
     assert_true(trip <= 0.01);
     size_t joints = (size_t)walk->joint_count;
+    support_locals walk_locals = support_clip_locals(walk), back_locals = support_clip_locals(back);
     double worst_global = 0.0, worst_local = 0.0;
     int globals = 0, locals = 0;
     for (int bone = 0; bone < HUMANOID_BONE_COUNT; bone++) {
@@ -320,8 +323,8 @@ static void check_pair(const pair_case *c)
             worst_global = fmax(worst_global, quat_angle_deg(orientations_a + 4 * at,
                                                              orientations_back + 4 * at));
             if (local_kept)
-                worst_local = fmax(worst_local, quat_angle_deg(walk->local_rotations + 4 * at,
-                                                               back->local_rotations + 4 * at));
+                worst_local = fmax(worst_local, quat_angle_deg(walk_locals.rotations + 4 * at,
+                                                               back_locals.rotations + 4 * at));
         }
     }
     print_message("%s: global orientation of the %d bones both map: worst %.6f°; local rotation "
@@ -330,6 +333,8 @@ static void check_pair(const pair_case *c)
     assert_true(worst_global <= 0.01);
     assert_true(worst_local <= 0.01);
 
+    support_locals_free(&walk_locals);
+    support_locals_free(&back_locals);
     free(orientations_a);
     free(orientations_back);
     free(pa);
@@ -342,6 +347,7 @@ static void check_pair(const pair_case *c)
     bvh_clip_free(walk);
     free(plan);
     free(back_plan);
+    free(frame0);
 }
 
 static void test_walk_onto_the_course_skeleton(void **state)

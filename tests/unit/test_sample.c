@@ -114,14 +114,29 @@ static void midpoint(double out[4], const double a[4], const double b[4])
 /* The sampled pose must be the midpoint of frames fa and fb: rotations
  * within 1e-12 rad, translations within `tolerance`. Returns 0, or prints
  * the first difference and returns 1 (so a corpus loop can clean up). */
+static int midpoint_differs_from(const bvh_clip *clip, const buffers *b, int fa, int fb,
+                                 double tolerance, const double *ra, const double *rb,
+                                 const double *ta, const double *tb);
+
 static int midpoint_differs(const bvh_clip *clip, const buffers *b, int fa, int fb,
                             double tolerance)
 {
     size_t n = (size_t)clip->joint_count;
-    const double *ra = clip->local_rotations + 4 * n * (size_t)fa;
-    const double *rb = clip->local_rotations + 4 * n * (size_t)fb;
-    const double *ta = clip->local_translations + 3 * n * (size_t)fa;
-    const double *tb = clip->local_translations + 3 * n * (size_t)fb;
+    double *locals = malloc(14 * n * sizeof *locals);
+    assert_non_null(locals);
+    double *ra = locals, *rb = locals + 4 * n, *ta = locals + 8 * n, *tb = locals + 11 * n;
+    assert_int_equal(bvh_clip_frame_pose(clip, fa, ra, ta), 0);
+    assert_int_equal(bvh_clip_frame_pose(clip, fb, rb, tb), 0);
+    int differs = midpoint_differs_from(clip, b, fa, fb, tolerance, ra, rb, ta, tb);
+    free(locals);
+    return differs;
+}
+
+static int midpoint_differs_from(const bvh_clip *clip, const buffers *b, int fa, int fb,
+                                 double tolerance, const double *ra, const double *rb,
+                                 const double *ta, const double *tb)
+{
+    size_t n = (size_t)clip->joint_count;
     for (size_t j = 0; j < n; j++) {
         double expected[4];
         midpoint(expected, ra + 4 * j, rb + 4 * j);
