@@ -2,10 +2,12 @@
  *                        [--format json|f32] */
 #include <getopt.h>
 #include <math.h>
+#include <pthread.h>
 #include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <unistd.h>
 
 #include "api/encode.h"
 #include "api/wire.h"
@@ -71,6 +73,60 @@ static void write_f32(FILE *out, const double *values, size_t count)
         size_t length = wire_f32(values + at, n, chunk, sizeof chunk);
         fwrite(chunk, 1, length, out);
     }
+}
+
+/* ---- whole-clip FK over the machine's cores ---------------------------------- */
+
+/* One thread's share: frames k0..k1-1 of the selection first, first + step. */
+typedef struct {
+    const bvh_clip *clip;
+    int first, step, k0, k1;
+    double *positions, *orientations;
+} fk_share;
+
+static void *fk_share_run(void *context)
+{
+    fk_share *share = context;
+    size_t joints = (size_t)share->clip->joint_count;
+    int from = share->first + share->k0 * share->step;
+    int to = share->first + (share->k1 - 1) * share->step + 1;
+    fk_frames(share->clip, from, to, share->step,
+              share->positions + (size_t)share->k0 * joints * 3,
+              share->orientations + (size_t)share->k0 * joints * 4);
+    return NULL;
+}
+
+enum { FK_MAX_THREADS = 8, FK_FRAMES_PER_THREAD = 256 };
+
+/* fk_frames of `count` frames split over up to one thread per online CPU
+ * (at least FK_FRAMES_PER_THREAD frames each); the core stays
+ * single-threaded, each thread runs fk_frames on its own slice. Falls back
+ * to the calling thread when a thread cannot start. */
+static void fk_frames_parallel(const bvh_clip *clip, int first, int step, int count,
+                               double *positions, double *orientations)
+{
+    long cpus = sysconf(_SC_NPROCESSORS_ONLN);
+    int threads = cpus > 1 ? (int)(cpus < FK_MAX_THREADS ? cpus : FK_MAX_THREADS) : 1;
+    if (threads > count / FK_FRAMES_PER_THREAD)
+        threads = count / FK_FRAMES_PER_THREAD > 1 ? count / FK_FRAMES_PER_THREAD : 1;
+    fk_share shares[FK_MAX_THREADS];
+    pthread_t ids[FK_MAX_THREADS];
+    int started[FK_MAX_THREADS] = {0};
+    for (int t = 0; t < threads; t++) {
+        shares[t] = (fk_share){clip, first, step, (int)((long long)count * t / threads),
+                               (int)((long long)count * (t + 1) / threads), positions,
+                               orientations};
+        if (shares[t].k1 <= shares[t].k0)
+            continue;
+        if (t > 0 && pthread_create(&ids[t], NULL, fk_share_run, &shares[t]) == 0)
+            started[t] = 1;
+    }
+    for (int t = 0; t < threads; t++)
+        if (!started[t] && shares[t].k1 > shares[t].k0)
+            fk_share_run(&shares[t]); /* this thread's share, or one that did not start */
+    for (int t = 1; t < threads; t++)
+        if (started[t])
+            pthread_join(ids[t], NULL);
 }
 
 int cmd_fk(int argc, char **argv)
@@ -177,8 +233,8 @@ int cmd_fk(int argc, char **argv)
         fk_pose(clip, local, local + joints * 4, positions, orientations);
         time_of_sample = frame_position * clip->frame_time_s;
         sampled_frame = (int)floor(frame_position);
-    } else {
-        fk_frames(clip, first, end, step, positions, orientations);
+    } else if (count > 0) {
+        fk_frames_parallel(clip, first, step, count, positions, orientations);
     }
     if (f32) {
         write_f32(stdout, positions, (size_t)count * joints * 3);
