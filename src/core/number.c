@@ -8,6 +8,8 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "number_pow5.h"
+
 static const double exact_powers_of_ten[23] = {
     1e0,  1e1,  1e2,  1e3,  1e4,  1e5,  1e6,  1e7,  1e8,  1e9,  1e10, 1e11,
     1e12, 1e13, 1e14, 1e15, 1e16, 1e17, 1e18, 1e19, 1e20, 1e21, 1e22,
@@ -80,59 +82,212 @@ static double slow_path(const char *start, const char *end, int negative)
     return negative ? -v : v;
 }
 
+/* ======================================================================
+ * Eisel-Lemire: a decimal w * 10^q with w < 2^64 to the nearest double
+ * ====================================================================== */
+
+#if defined(__SIZEOF_INT128__)
+__extension__ typedef unsigned __int128 wide_product;
+/* The 128-bit product a * b as its high and low 64-bit halves. */
+static inline uint64_t multiply_64(uint64_t a, uint64_t b, uint64_t *low)
+{
+    wide_product product = (wide_product)a * b;
+    *low = (uint64_t)product;
+    return (uint64_t)(product >> 64);
+}
+#else
+static inline uint64_t multiply_64(uint64_t a, uint64_t b, uint64_t *low)
+{
+    uint64_t a_lo = (uint32_t)a, a_hi = a >> 32, b_lo = (uint32_t)b, b_hi = b >> 32;
+    uint64_t lo_lo = a_lo * b_lo, hi_lo = a_hi * b_lo, lo_hi = a_lo * b_hi, hi_hi = a_hi * b_hi;
+    uint64_t middle = (lo_lo >> 32) + (uint32_t)hi_lo + lo_hi;
+    *low = (middle << 32) | (uint32_t)lo_lo;
+    return hi_hi + (hi_lo >> 32) + (middle >> 32);
+}
+#endif
+
+static inline int leading_zeros_64(uint64_t x) /* x != 0 */
+{
+#if defined(__GNUC__) || defined(__clang__)
+    return __builtin_clzll(x);
+#else
+    int n = 0;
+    while (!(x >> 63)) {
+        x <<= 1;
+        n++;
+    }
+    return n;
+#endif
+}
+
+/* Round w * 10^q (w != 0, q within the table) to the nearest double, ties
+ * to even, as Lemire describes ("Number Parsing at a Gigabyte per Second",
+ * 2021), with the product taken in full. Returns true and sets *result when
+ * the 192-bit product decides the rounding; false when the value lies too
+ * near a midpoint between two doubles to tell, or the result is subnormal
+ * (both rare): the caller then takes the exact slow path.
+ *
+ * With w' = w << l (top bit set) and T = T(q) from number_pow5.h,
+ * w * 10^q = w' * T * 2^(b + q - l - 127) up to the error of T, and the
+ * exact product P = w' * T (in [2^190, 2^192), three words p2:p1:p0) is
+ * within 2^64 of the true scaled value (|T - exact| < 1 and w' < 2^64; no
+ * error at all for 0 <= q <= 55, where T is exact). The 53 bits under P's
+ * top bit are the significand; what lies below decides the rounding, and
+ * only a remainder within 2^64 of the midpoint leaves it open. */
+static bool eisel_lemire(uint64_t w, int q, double *result)
+{
+    int l = leading_zeros_64(w);
+    uint64_t normalized = w << l;
+    const uint64_t *t = number_pow5[q - NUMBER_POW5_MIN_Q];
+    uint64_t a_lo, b_lo;
+    uint64_t a_hi = multiply_64(normalized, t[0], &a_lo);
+    uint64_t b_hi = multiply_64(normalized, t[1], &b_lo);
+    uint64_t p0 = b_lo, p1 = a_lo + b_hi;
+    uint64_t p2 = a_hi + (p1 < b_hi);
+    int top = (int)(p2 >> 63);
+    int shift = 10 + top;                   /* bits of p2 under the significand */
+    uint64_t significand = p2 >> shift;     /* in [2^52, 2^53) */
+    uint64_t rest = p2 & ((UINT64_C(1) << shift) - 1);
+    uint64_t half = UINT64_C(1) << (shift - 1);
+    bool exact = q >= 0 && q <= 55;
+    if (!exact && ((rest == half && (p1 == 0 || (p1 == 1 && p0 == 0))) ||
+                   (rest == half - 1 && p1 == UINT64_MAX)))
+        return false;
+    bool up = rest > half || (rest == half && ((p1 | p0) != 0 || (significand & 1)));
+    significand += up;
+    /* the double is significand * 2^(shift + 1 + b + q - l); b = floor(q log2 5) */
+    int b = (q * 152170 + 65536 * 1024) / 65536 - 1024;
+    int biased = shift + 1 + b + q - l + 52 + 1023;
+    if (significand >> 53) {                /* rounded up to the next power of two */
+        significand >>= 1;
+        biased++;
+    }
+    if (biased <= 0)
+        return false;                       /* subnormal: the slow path rounds it */
+    if (biased >= 2047) {
+        *result = INFINITY;
+        return true;
+    }
+    uint64_t bits = ((uint64_t)biased << 52) | (significand & ((UINT64_C(1) << 52) - 1));
+    memcpy(result, &bits, sizeof bits);
+    return true;
+}
+
+/* ======================================================================
+ * number_parse
+ * ====================================================================== */
+
+/* Eight bytes at p (all inside the buffer) as a little-endian word. */
+static inline uint64_t load_eight(const char *p)
+{
+    uint64_t word;
+    memcpy(&word, p, sizeof word);
+#if defined(__BYTE_ORDER__) && __BYTE_ORDER__ == __ORDER_BIG_ENDIAN__
+    word = __builtin_bswap64(word);
+#endif
+    return word;
+}
+
+/* Whether all eight bytes of `word` are ASCII digits: each byte's high
+ * nibble is 3, and still 3 after adding 6 (its low nibble is at most 9).
+ * A carry out of a byte needs that byte at 0xFA or more, which already
+ * fails the first test, so carries never make a non-digit pass. */
+static inline bool eight_digits(uint64_t word)
+{
+    const uint64_t high = UINT64_C(0xF0F0F0F0F0F0F0F0);
+    return ((word & high) | (((word + UINT64_C(0x0606060606060606)) & high) >> 4)) ==
+           UINT64_C(0x3333333333333333);
+}
+
+/* The value of eight ASCII digits, the first one in the lowest byte. Pairs
+ * of digits are combined in every byte (d0*10 + d1), then pairs of pairs
+ * in 16-bit lanes, then the two 4-digit halves: three multiplies. */
+static inline uint64_t eight_digits_value(uint64_t word)
+{
+    word -= UINT64_C(0x3030303030303030);
+    word = (word * 10 + (word >> 8)) & UINT64_C(0x00FF00FF00FF00FF);
+    word = (word * 100 + (word >> 16)) & UINT64_C(0x0000FFFF0000FFFF);
+    return (word * 10000 + (word >> 32)) & UINT64_C(0xFFFFFFFF);
+}
+
+/* Digits from p into *w (wrapping past 19 digits: the caller counts); the
+ * first non-digit or `end` stops it. */
+static inline const char *read_digits(const char *p, const char *end, uint64_t *w)
+{
+    uint64_t v = *w;
+    while (end - p >= 8) {
+        uint64_t word = load_eight(p);
+        if (!eight_digits(word))
+            break;
+        v = v * 100000000 + eight_digits_value(word);
+        p += 8;
+    }
+    while (p < end && is_digit(*p)) {
+        v = v * 10 + (uint64_t)(*p - '0');
+        p++;
+    }
+    *w = v;
+    return p;
+}
+
+/* The first 19 significant digits of [digits, digits_end) (a '.' among
+ * them is skipped) into *w, and the power of ten of the last one taken
+ * relative to the last digit of the text in *dropped. */
+static uint64_t leading_19_digits(const char *digits, const char *digits_end, int64_t *dropped)
+{
+    uint64_t w = 0;
+    int taken = 0;
+    int64_t left = 0;
+    for (const char *c = digits; c < digits_end; c++) {
+        if (*c == '.')
+            continue;
+        if (taken < 19) {
+            if (w != 0 || *c != '0') {
+                w = w * 10 + (uint64_t)(*c - '0');
+                taken++;
+            }
+        } else {
+            left++;
+        }
+    }
+    *dropped = left;
+    return w;
+}
+
 const char *number_parse(const char *text, const char *end, double *value)
 {
     const char *p = text;
-    int negative = 0;
+    bool negative = false;
     if (p < end && (*p == '-' || *p == '+')) {
         negative = *p == '-';
         p++;
     }
-    uint64_t mantissa = 0;
-    int significant = 0;   /* digits accumulated into mantissa */
-    int dropped = 0;       /* integer digits past 19, each a factor of ten */
-    int any_digit = 0;
-    int exponent = 0;
-    while (p < end && is_digit(*p)) {
-        any_digit = 1;
-        if (significant < 19) {
-            if (mantissa != 0 || *p != '0') {
-                mantissa = mantissa * 10 + (uint64_t)(*p - '0');
-                significant++;
-            }
-        } else {
-            dropped++;
-        }
-        p++;
-    }
+    const char *digits = p;
+    uint64_t w = 0;
+    p = read_digits(p, end, &w);
+    int64_t digit_count = p - digits;
+    int64_t exponent = 0;
     if (p < end && *p == '.') {
-        p++;
-        while (p < end && is_digit(*p)) {
-            any_digit = 1;
-            if (significant < 19) {
-                if (mantissa != 0 || *p != '0')
-                    significant++;
-                mantissa = mantissa * 10 + (uint64_t)(*p - '0');
-                exponent--;
-            }
-            p++;
-        }
+        const char *fraction = ++p;
+        p = read_digits(p, end, &w);
+        exponent = -(int64_t)(p - fraction);
+        digit_count += p - fraction;
     }
-    if (!any_digit)
+    if (digit_count == 0)
         return NULL;
-    exponent += dropped;
+    const char *digits_end = p;
     if (p < end && (*p == 'e' || *p == 'E')) {
         const char *q = p + 1;
-        int exp_negative = 0;
+        bool exp_negative = false;
         if (q < end && (*q == '-' || *q == '+')) {
             exp_negative = *q == '-';
             q++;
         }
         if (q >= end || !is_digit(*q))
             return NULL; /* "1e" or "1e+" is not a number */
-        int e = 0;
+        int64_t e = 0;
         while (q < end && is_digit(*q)) {
-            if (e < 100000)
+            if (e < 100000000)
                 e = e * 10 + (*q - '0');
             q++;
         }
@@ -140,20 +295,44 @@ const char *number_parse(const char *text, const char *end, double *value)
         p = q;
     }
     double result;
-    if (mantissa == 0) {
+    if (digit_count > 19) {
+        /* maybe more than 19 significant digits: count them again */
+        const char *first = digits;
+        while (first < digits_end && (*first == '0' || *first == '.'))
+            first++;
+        int64_t significant = 0;
+        for (const char *c = first; c < digits_end; c++)
+            significant += *c != '.';
+        if (significant > 19) {
+            int64_t dropped;
+            w = leading_19_digits(first, digits_end, &dropped);
+            exponent += dropped;
+            /* the value lies in [w, w + 1) * 10^q: when both ends round
+             * to the same double, so does everything between */
+            double low, high;
+            if (exponent >= NUMBER_POW5_MIN_Q && exponent <= NUMBER_POW5_MAX_Q &&
+                eisel_lemire(w, (int)exponent, &low) && eisel_lemire(w + 1, (int)exponent, &high) &&
+                low == high) {
+                *value = negative ? -low : low;
+                return p;
+            }
+            *value = slow_path(text, p, negative);
+            return p;
+        }
+    }
+    if (w == 0) {
         result = 0.0;
-    } else if (mantissa <= (UINT64_C(1) << 53) && exponent >= -22 && exponent <= 22) {
+    } else if (w <= (UINT64_C(1) << 53) && exponent >= -22 && exponent <= 22) {
         /* Clinger's fast path: both operands exact, one rounding */
-        result = (double)mantissa;
+        result = (double)w;
         result = exponent < 0 ? result / exact_powers_of_ten[-exponent]
                               : result * exact_powers_of_ten[exponent];
-    } else if (exponent > 330) {
+    } else if (exponent > NUMBER_POW5_MAX_Q) {
         result = INFINITY;
-    } else if (exponent < -360) {
+    } else if (exponent < NUMBER_POW5_MIN_Q) {
         result = 0.0;
-    } else {
-        result = slow_path(text, p, negative);
-        *value = result;
+    } else if (!eisel_lemire(w, (int)exponent, &result)) {
+        *value = slow_path(text, p, negative);
         return p;
     }
     *value = negative ? -result : result;

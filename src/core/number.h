@@ -11,14 +11,20 @@
 #include <stddef.h>
 
 /* Read a decimal number [+-]? (D+ [. D*] | . D+) ([eE] [+-]? D+)? starting
- * at `text` and ending no later than `end`. Returns a pointer just past it,
- * or NULL when no number starts there. The result is correctly rounded:
- * up to 2^53 in the significand with a decimal exponent within ±22 (every
- * value mocap exporters print with 6-15 digits) is computed directly; the
- * rest goes through the C library's strtod with the locale's decimal point
- * swapped in, so the result never depends on the locale. Tokens of over
- * 120 bytes are computed in long double, within one unit in the last place.
- * Overflow yields ±inf (callers refuse non-finite values). */
+ * at `text` and ending no later than `end` (never reads a byte at or past
+ * `end`; the text need not be terminated). Returns a pointer just past it,
+ * or NULL when no number starts there. The result is the correctly rounded
+ * double, ties to even, the same bits strtod gives in the "C" locale:
+ * up to 19 significant digits go through Clinger's exact fast path (2^53,
+ * exponents within +-22) or the Eisel-Lemire method (a 128-bit power of
+ * five, the high bits of the product); more digits are decided from the
+ * first 19 when truncating and rounding them up give the same double. The
+ * rare value those cannot decide (within 2^-64 relative of a midpoint
+ * between two doubles, or subnormal) goes through the C library's strtod
+ * with the locale's decimal point swapped in, so the result never depends
+ * on the locale. Tokens of over 120 bytes that reach that path are
+ * computed in long double, within one unit in the last place. Overflow
+ * yields +-inf (callers refuse non-finite values); underflow +-0. */
 const char *number_parse(const char *text, const char *end, double *value);
 
 /* Whether [text, end) is the start of a number as number_parse reads it,
