@@ -693,8 +693,10 @@ static int parse_motion(parser *ps)
     const char *p = ps->cur.p, *end = ps->cur.end;
     int line = ps->cur.line;
     for (;;) {
-        /* inline whitespace skip: this loop reads every byte of the MOTION */
-        while (p < end && is_space(*p)) {
+        /* inline whitespace skip: this loop reads every byte of the MOTION.
+         * Every whitespace byte is at most ' ', and a value starts above
+         * it, so one compare ends the skip on the common path. */
+        while (p < end && (unsigned char)*p <= ' ' && is_space(*p)) {
             if (*p == '\n' || (*p == '\r' && (p + 1 >= end || p[1] != '\n')))
                 line++;
             p++;
@@ -703,7 +705,7 @@ static int parse_motion(parser *ps)
             break;
         double v;
         const char *after = number_parse(p, end, &v);
-        if (after == NULL || (after < end && !is_space(*after))) {
+        if (after == NULL || (after < end && ((unsigned char)*after > ' ' || !is_space(*after)))) {
             token t = {p, 0, line};
             while (t.text + t.length < end && !is_space(t.text[t.length]))
                 t.length++;
