@@ -1319,6 +1319,57 @@ static void test_long_number_at_end_of_input(void **state)
     bvh_clip_free(clip);
 }
 
+/* A MOTION value past DBL_MAX reads as infinity and is refused with its
+ * line; the largest double and values just under the overflow midpoint
+ * load. Values of every length up to the very end of an exact-size buffer
+ * (the digit reader takes 8 bytes at a time) load with strtod's bits. */
+static void test_motion_overflow_refused_and_values_at_end(void **state)
+{
+    (void)state;
+    const char *head = "HIERARCHY\nROOT a\n{\nOFFSET 0 0 0\nCHANNELS 1 Xposition\n}\n"
+                       "MOTION\nFrames: 2\nFrame Time: 1\n1\n";
+    const char *too_big[] = {"1e309", "-2e308", "1.797693134862315808e308",
+                             "179769313486231580793728971405303415079934132710037826936173778980"
+                             "444968292764750946649017977587207096330286416692887910946555547851"
+                             "940402630657488671505820681908902000708383676273854845817711531764"
+                             "475730270069855571366959622842914819860834936475292719074168444365"
+                             "510704342711559699508093042880177904174497792"};
+    char text[1024];
+    for (size_t i = 0; i < sizeof too_big / sizeof *too_big; i++) {
+        int n = snprintf(text, sizeof text, "%s%s\n", head, too_big[i]);
+        bvhd_error err = parse_fails(text, (size_t)n, NULL);
+        assert_int_equal(err.line, 11);
+        assert_non_null(strstr(err.message, "is not finite"));
+    }
+    const char *fits[] = {"1.7976931348623157e308", "1.797693134862315807e308", "-1e308",
+                          "4.9406564584124654e-324", "1e-400"};
+    for (size_t i = 0; i < sizeof fits / sizeof *fits; i++) {
+        int n = snprintf(text, sizeof text, "%s%s", head, fits[i]);
+        bvh_clip *clip = NULL;
+        bvhd_error err = {0};
+        assert_int_equal(parse_exact(text, (size_t)n, NULL, &clip, &err), 0);
+        double expected = strtod(fits[i], NULL);
+        assert_memory_equal(&clip->motion[1], &expected, sizeof expected);
+        bvh_clip_free(clip);
+    }
+    for (int digits = 1; digits <= 24; digits++) {
+        int n = snprintf(text, sizeof text, "%s-", head);
+        for (int d = 0; d < digits; d++) {
+            if (d == digits / 2 && digits > 1)
+                text[n++] = '.';
+            text[n++] = (char)('1' + (d * 7) % 9);
+        }
+        text[n] = '\0';
+        bvh_clip *clip = NULL;
+        bvhd_error err = {0};
+        assert_int_equal(parse_exact(text, (size_t)n, NULL, &clip, &err), 0);
+        assert_int_equal(clip->frame_count, 2);
+        double expected = strtod(text + strlen(head), NULL);
+        assert_memory_equal(&clip->motion[1], &expected, sizeof expected);
+        bvh_clip_free(clip);
+    }
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -1343,6 +1394,7 @@ int main(void)
         cmocka_unit_test(test_truncated_messages),
         cmocka_unit_test(test_motion_cut_inside_a_value),
         cmocka_unit_test(test_long_number_at_end_of_input),
+        cmocka_unit_test(test_motion_overflow_refused_and_values_at_end),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
