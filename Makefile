@@ -124,6 +124,10 @@ $(BUILD)/bench/bench_ik: bench/bench_ik.c $(call rel_objs,$(CORE_SRC))
 	@mkdir -p $(dir $@)
 	$(CC) $(WARN) $(OPT) -Isrc $^ -lm -o $@
 
+$(BUILD)/bench/bench_peers: bench/bench_peers.c $(call rel_objs,$(CORE_SRC))
+	@mkdir -p $(dir $@)
+	$(CC) $(WARN) $(OPT) -Isrc $^ -lm -o $@
+
 bench: $(BUILD)/bench/bench_core $(BUILD)/bench/bench_ik $(BUILD)/bvhd
 	$(BUILD)/bench/bench_core $(BVHD_SHARED_BVH)
 	$(BUILD)/bench/bench_ik clips/walk.bvh

@@ -822,6 +822,16 @@ int main(int argc, char **argv)
         printf("total FK: %.0f joint-frames: fk_frames %.2f ns/joint, baseline %.2f ns/joint, "
                "ratio %.2fx\n", total_joint_frames, total_fk_ns / total_joint_frames,
                total_base_fk_ns / total_joint_frames, total_base_fk_ns / total_fk_ns);
+    /* one machine-readable line for bench/bench_summary.mjs (bench/README.md) */
+    printf("SUMMARY core files=%d bytes=%.0f parse_warm_mb_s=%.3f parse_cold_mb_s=%.3f "
+           "strtod_mb_s=%.3f joint_frames=%.0f fk_ns_per_joint=%.4f base_fk_ns_per_joint=%.4f "
+           "checks=%s\n", parsed_files, total_bytes,
+           total_bytes > 0 ? total_bytes / total_parse_ns * 1e3 : 0.0,
+           total_bytes > 0 ? total_bytes / total_cold_ns * 1e3 : 0.0,
+           total_bytes > 0 ? total_bytes / total_base_parse_ns * 1e3 : 0.0, total_joint_frames,
+           total_joint_frames > 0 ? total_fk_ns / total_joint_frames : 0.0,
+           total_joint_frames > 0 ? total_base_fk_ns / total_joint_frames : 0.0,
+           failures ? "failed" : "ok");
     printf("bench_core: %.1f s; correctness checks: %s\n", (now_ns() - wall_start) * 1e-9,
            failures ? "FAILED" : "ok");
     return failures ? 1 : 0;
