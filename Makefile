@@ -128,11 +128,13 @@ $(BUILD)/bench/bench_peers: bench/bench_peers.c $(call rel_objs,$(CORE_SRC))
 	@mkdir -p $(dir $@)
 	$(CC) $(WARN) $(OPT) -Isrc $^ -lm -o $@
 
-bench: $(BUILD)/bench/bench_core $(BUILD)/bench/bench_ik $(BUILD)/bvhd
-	$(BUILD)/bench/bench_core $(BVHD_SHARED_BVH)
-	$(BUILD)/bench/bench_ik clips/walk.bvh
-	bench/bench_http.sh $(BUILD)/bvhd
-	bench/bench_stream.sh $(BUILD)/bvhd
+# make bench: every comparison of issue 12 in one run, one summary table (medians of
+# alternating rounds, bvhd beside three.js, numpy/scipy, nginx and the strtod reader).
+# Knobs: BENCH_ROUNDS (3), BENCH_QUICK=1 (a short run); docs/BENCHMARKS.md.
+# tools/bench_deps.sh installs the peers it lacks (apt-get as root; npm ci).
+bench: $(BUILD)/bench/bench_core $(BUILD)/bench/bench_ik $(BUILD)/bench/bench_peers $(BUILD)/bvhd
+	@tools/bench_deps.sh
+	node bench/bench_summary.mjs
 
 # ---- install -------------------------------------------------------------------
 # Conventional places (GNU names); DESTDIR is prepended to every path that is

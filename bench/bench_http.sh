@@ -31,7 +31,8 @@
 # Needs wrk, nginx and curl. Run as root with apt-get, it installs the missing
 # Debian packages itself; otherwise it names them and exits 1. Exit status is
 # 1 when a tool is missing or a server does not come up or answers a probe
-# wrongly; speed never decides the exit status.
+# wrongly; speed never decides the exit status. The last line is the
+# machine-readable `SUMMARY http ...` of bench/README.md.
 set -euo pipefail
 
 self=$(basename "$0")
@@ -393,4 +394,32 @@ awk -v load_after="$(cut -d' ' -f1-3 /proc/loadavg 2>/dev/null || echo '?')" -v 
         for (i = 1; i <= count; i++)
             if (bad[order[i]] > 0)
                 printf "warning: %s had %d non-2xx responses or socket errors\n", order[i], bad[order[i]]
+    }' "$tmp/results"
+
+# The machine-readable last line (bench/README.md): the median over rounds of each
+# target's req/s, and the median over rounds of each round's bvhd / nginx ratio (the
+# targets of one round run seconds apart, so a round's ratio sees one machine state).
+awk -v rounds="$rounds" '
+    function median(list, n,   i, j, t, a) {
+        split(list, a, " ")
+        for (i = 1; i <= n; i++)
+            for (j = i + 1; j <= n; j++)
+                if (a[j] + 0 < a[i] + 0) { t = a[i]; a[i] = a[j]; a[j] = t }
+        return n % 2 ? a[(n + 1) / 2] : (a[n / 2] + a[n / 2 + 1]) / 2
+    }
+    { rps[$1, $2] = $3; bad += $7 }
+    END {
+        split("nginx frame-fixed frame-cycle ik", names, " ")
+        line = "SUMMARY http rounds=" rounds
+        for (k = 1; k <= 4; k++) {
+            list = ""; ratios = ""
+            for (r = 1; r <= rounds; r++) {
+                list = list " " rps[names[k], r]
+                ratios = ratios " " rps[names[k], r] / rps["nginx", r]
+            }
+            key = names[k]; gsub(/-/, "_", key)
+            line = line sprintf(" %s_rps=%.0f", key, median(list, rounds))
+            if (k > 1) vs[k] = sprintf(" %s_vs_nginx=%.4f", key, median(ratios, rounds))
+        }
+        print line vs[2] vs[3] vs[4] " errors=" bad
     }' "$tmp/results"

@@ -29,6 +29,8 @@
 //   --clip ID (walk)  --fps F (60)  --window S (3)  --warmup S (0.5)
 //   --levels 50,100,200,... (50,100,200,400,800,1600,3200)
 //   --formats json,binary (both)  --budget S (75: whole run)
+// Last line: `SUMMARY stream json_streams=N binary_streams=N json_cpu_ms_per_1000=X
+// binary_cpu_ms_per_1000=Y` (bench/README.md defines it; bench_summary.mjs reads it).
 // Exit status: 0 when every step ran, 1 on a setup error (no daemon, no
 // clip, refused connections). Speed never decides the exit status.
 import { execFileSync } from 'node:child_process';
@@ -289,6 +291,17 @@ async function main() {
       `${best[format] === options.levels.at(-1) ? ' (the last level: the limit is higher)' : ''}`);
   }
   console.log(`total ${((performance.now() - started) / 1000).toFixed(1)} s`);
+  // The machine-readable last line (bench/README.md, "The stream SUMMARY line"): per
+  // format, the largest N that held >= 99 % on time (0: none did) and the server CPU ms
+  // per 1000 frames at that N (at the first N measured when none held; nan: none measured).
+  const summary = {};
+  for (const format of ['json', 'binary']) {
+    const held = rows.find((r) => r.format === format && r.count === best[format]);
+    const row = held ?? rows.find((r) => r.format === format);
+    summary[format] = { streams: best[format] ?? 0, cpu: row && Number.isFinite(row.perThousand) ? row.perThousand.toFixed(2) : 'nan' };
+  }
+  console.log(`SUMMARY stream json_streams=${summary.json.streams} binary_streams=${summary.binary.streams} ` +
+    `json_cpu_ms_per_1000=${summary.json.cpu} binary_cpu_ms_per_1000=${summary.binary.cpu}`);
 }
 
 main().catch((error) => {
