@@ -60,6 +60,14 @@ static json_t *stream_head_new(const wire_stream_head *head)
                             json_pack("{s:b, s:f, s:i}", "reached", head->ik_reached, "error",
                                       head->ik_error, "iterations", head->ik_iterations)))
         goto fail;
+    if (head->ik && head->ik_trace) {
+        json_t *trace = json_array();
+        for (int i = 0; trace && i < head->ik_iterations; i++)
+            if (json_array_append_new(trace, json_real(head->ik_trace[i])))
+                json_decref(trace), trace = NULL;
+        if (json_object_set_new(json_object_get(object, "ik"), "trace", trace))
+            goto fail;
+    }
     return object;
 fail:
     json_decref(object);
@@ -221,19 +229,24 @@ size_t wire_bvhs(int version, const wire_stream_head *head, const wire_pose *pos
     if (joints > 0 && (pose->positions == NULL || (version == 2 && pose->orientations == NULL)))
         return 0;
     size_t length = wire_bvhs_size(version, joints);
-    if (length == 0 || length > capacity)
-        return length;
+    uint32_t iterations = head->ik && head->ik_iterations > 0 ? (uint32_t)head->ik_iterations : 0u;
+    if (iterations > 0xffffu)
+        iterations = 0xffffu;
+    size_t traced = head->ik_trace && length ? iterations : 0;
+    if (length == 0 || length + traced * 4 > capacity)
+        return length ? length + traced * 4 : 0;
     memcpy(buf, "BVHS", 4);
     le_put_u32(buf + 4, (uint32_t)version);
     le_put_u32(buf + 8, (uint32_t)pose->frame);
     le_put_u32(buf + 12, (uint32_t)joints);
     le_put_f64(buf + 16, head->t);
     uint32_t flags = (head->ik ? 1u : 0u) | (head->ik && head->ik_reached ? 2u : 0u);
-    uint32_t iterations = head->ik && head->ik_iterations > 0 ? (uint32_t)head->ik_iterations : 0u;
-    le_put_u32(buf + 24, flags | (iterations > 0xffffu ? 0xffffu : iterations) << 16);
+    le_put_u32(buf + 24, flags | iterations << 16);
     le_put_f32(buf + 28, head->ik ? head->ik_error : 0.0);
     put_f32s(buf + WIRE_HEADER_BYTES, pose->positions, joints * 3);
     if (version == 2)
         put_f32s(buf + WIRE_HEADER_BYTES + joints * 12, pose->orientations, joints * 4);
-    return length;
+    if (traced)
+        put_f32s(buf + length, head->ik_trace, traced);
+    return length + traced * 4;
 }

@@ -49,6 +49,8 @@ typedef struct wire_stream_head {
     bool ik_reached;             /* JSON "ik.reached", binary flag bit 1 */
     double ik_error;             /* distance end joint → target, clip units */
     int ik_iterations;           /* iterations run */
+    const double *ik_trace;      /* NULL, or the error after each of the ik_iterations: JSON
+                                    "ik.trace", binary trailer (see wire_bvhs) */
 } wire_stream_head;
 
 /* ---- JSON ----------------------------------------------------------------- */
@@ -62,7 +64,7 @@ size_t wire_frame_json(const wire_pose *pose, int precision, char *buf, size_t c
 
 /* The stream's JSON frame message
  *   {"type":"frame","clip":ID,"t":T[,"live":true]
- *    [,"ik":{"reached":B,"error":E,"iterations":N}], + the FRAME fields}
+ *    [,"ik":{"reached":B,"error":E,"iterations":N[,"trace":[E1..EN]]}], + the FRAME fields}
  * where the FRAME fields come from `frame_json` (frame_json_length bytes of
  * an already encoded FRAME object, e.g. store_frame_json's) when it is not
  * NULL, else from `pose` encoded as wire_frame_json does. The head is
@@ -107,6 +109,8 @@ size_t wire_bvhf(const bvh_clip *clip, const double *positions, int from, int st
  * IK); then f32 positions joints × 3 and, in version 2 only, f32
  * orientations joints × 4. `version` is 1 or 2 (WIRE_BVHS_VERSION_DEFAULT);
  * returns 0 for any other, or for version 2 without orientations.
+ * With IK applied and head->ik_trace set, f32 × min(iterations, 0xffff)
+ * trace values follow (wire_bvhs_size is the size without them).
  * pose->time_s is not used (the stream carries head->t). */
 size_t wire_bvhs_size(int version, size_t joints);
 size_t wire_bvhs(int version, const wire_stream_head *head, const wire_pose *pose,

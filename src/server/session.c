@@ -273,7 +273,8 @@ static void emit(session *ss, const player_frame *frame, double now, bool from_t
     frame_job job = {
         .frame = frame,
         .head = {.clip_id = ss->clip_id, .t = frame->t, .live = frame->live, .ik = with_ik,
-                 .ik_reached = ik.reached, .ik_error = ik.error, .ik_iterations = ik.iterations},
+                 .ik_reached = ik.reached, .ik_error = ik.error, .ik_iterations = ik.iterations,
+                 .ik_trace = ik.trace},
         .pose = {.clip = clip, .frame = frame->frame, .time_s = frame->t,
                  .positions = positions, .orientations = orientations},
         .cached = frame->exact && !with_ik,

@@ -584,6 +584,46 @@ static void test_bvhs_versions_1_and_2(void **state)
             }
 }
 
+/* The stream's ik result carries the solve's trace (the error after each
+ * iteration): "ik.trace" in JSON, f32 values after the body in binary, so a
+ * client plots the solve it sees without a second POST /ik. */
+static void test_stream_ik_trace_json_and_binary(void **state)
+{
+    const fixture *f = *state;
+    size_t joints = (size_t)f->joints;
+    const double trace[3] = {2.5, 0.125, 0.0009765625};
+    wire_stream_head head = {.clip_id = "walk", .t = 0.5, .ik = true, .ik_reached = true,
+                             .ik_error = trace[2], .ik_iterations = 3, .ik_trace = trace};
+    wire_pose pose = frame_pose(f, 1);
+    stream_args json_args = {head, NULL, 0, &pose, PRECISION};
+    size_t length;
+    unsigned char *text = check_contract(write_stream_json, &json_args, false, &length);
+    json_t *message = json_loadb((const char *)text, length, 0, NULL);
+    assert_non_null(message);
+    json_t *got = json_object_get(json_object_get(message, "ik"), "trace");
+    assert_int_equal(json_array_size(got), 3);
+    for (size_t i = 0; i < 3; i++)
+        assert_true(json_real_value(json_array_get(got, i)) == trace[i]);
+    json_decref(message);
+    free(text);
+    for (int version = 1; version <= 2; version++) {
+        bvhs_args args = {version, head, pose};
+        unsigned char *data = check_contract(write_bvhs, &args, true, &length);
+        size_t body = wire_bvhs_size(version, joints);
+        assert_int_equal(length, body + 3 * 4);
+        assert_int_equal(get_u32(data + 24) >> 16, 3);
+        for (size_t i = 0; i < 3; i++)
+            assert_true(get_f32(data + body + 4 * i) == (float)trace[i]);
+        free(data);
+    }
+    /* without IK no trace, even when one is given */
+    head.ik = false;
+    bvhs_args off = {2, head, pose};
+    unsigned char *data = check_contract(write_bvhs, &off, true, &length);
+    assert_int_equal(length, wire_bvhs_size(2, joints));
+    free(data);
+}
+
 static void test_bvhs_version_1_is_todays_header(void **state)
 {
     const fixture *f = *state;
@@ -629,6 +669,7 @@ int main(void)
         cmocka_unit_test(test_bvhf_refuses_ranges_outside_the_clip),
         cmocka_unit_test(test_bvhs_versions_1_and_2),
         cmocka_unit_test(test_bvhs_version_1_is_todays_header),
+        cmocka_unit_test(test_stream_ik_trace_json_and_binary),
         cmocka_unit_test(test_bvhs_refuses_other_versions),
     };
     return cmocka_run_group_tests(tests, setup, teardown);
