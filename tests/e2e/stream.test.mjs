@@ -289,7 +289,8 @@ function closeAllClients() {
 
 // A binary frame: "BVHS", u32 version, u32 frame, u32 joints, f64 t,
 // u32 flags | iterations << 16, f32 IK error, then float32 positions and,
-// in version 2, float32 orientations [x, y, z, w].
+// in version 2, float32 orientations [x, y, z, w]; with IK, the float32
+// trace (one error per iteration).
 function parseBinaryFrame(buffer) {
   assert.ok(buffer.length >= 32, `binary frame of ${buffer.length} bytes`);
   assert.equal(buffer.toString('latin1', 0, 4), 'BVHS');
@@ -297,8 +298,11 @@ function parseBinaryFrame(buffer) {
   assert.ok(version === 1 || version === 2, `version ${version}`);
   const joints = buffer.readUInt32LE(12);
   const perJoint = version === 2 ? 28 : 12;
-  assert.equal(buffer.length, 32 + joints * perJoint, `binary v${version} frame length = 32 + joints × ${perJoint}`);
   const word = buffer.readUInt32LE(24);
+  const traced = word & 1 ? word >>> 16 : 0;
+  const body = 32 + joints * perJoint;
+  assert.equal(buffer.length, body + traced * 4, `binary v${version} frame length = 32 + joints × ${perJoint} + 4 × trace`);
+  const trace = Array.from({ length: traced }, (_, i) => buffer.readFloatLE(body + i * 4));
   const positions = [];
   const orientations = [];
   for (let j = 0; j < joints; j++) {
@@ -307,7 +311,7 @@ function parseBinaryFrame(buffer) {
   }
   return {
     version, frame: buffer.readUInt32LE(8), joints, t: buffer.readDoubleLE(16),
-    flags: word & 0xffff, iterations: word >>> 16, ikError: buffer.readFloatLE(28), positions, orientations,
+    flags: word & 0xffff, iterations: word >>> 16, ikError: buffer.readFloatLE(28), positions, orientations, trace,
   };
 }
 
@@ -700,6 +704,7 @@ describe('stream: one daemon over walk.bvh (and a wide clip)', () => {
     for (const f of playing) {
       assert.equal(typeof f.ik, 'object');
       assert.ok(Math.abs(distance(f.positions[end], target) - f.ik.error) < 1e-3);
+      assert.equal(f.ik.trace.length, f.ik.iterations, 'the JSON ik result carries the trace');
     }
 
     // binary frames flag IK (bit 0), reached (bit 1), iterations, error
@@ -714,6 +719,8 @@ describe('stream: one daemon over walk.bvh (and a wide clip)', () => {
     assert.equal(binary.flags & 2, 2, `flags ${binary.flags}: not reached`);
     assert.ok(binary.iterations >= 1);
     assert.ok(Math.abs(distance(binary.positions[end], target) - binary.ikError) < 1e-3);
+    assert.equal(binary.trace.length, binary.iterations);
+    assert.equal(binary.trace.at(-1), binary.ikError, 'the trace ends at the final error');
 
     // ik_clear: acknowledged, frames are the plain motion again
     const cleared = await client.request({ type: 'ik_clear' });

@@ -13,7 +13,7 @@ import { tmpdir } from 'node:os';
 import path from 'node:path';
 import { fileURLToPath } from 'node:url';
 import { chromium } from 'playwright-core';
-import { changedPixels, classifyPixels, decodePng, startDaemon, topColor } from './viewer_support.mjs';
+import { CHROMIUM_ARGS, changedPixels, classifyPixels, decodePng, missingBodyModule, startDaemon, topColor } from './viewer_support.mjs';
 
 const root = path.resolve(path.dirname(fileURLToPath(import.meta.url)), '..', '..');
 const bin = process.env.BVHD_BIN || path.join(root, 'build', 'san', 'bvhd');
@@ -84,6 +84,8 @@ const distance = (a, b) => Math.hypot(a[0] - b[0], a[1] - b[1], a[2] - b[2]);
 // whether uploads are on, so it no longer probes with a tokenless PUT (401).
 const EXPECTED_CONSOLE = /Failed to load resource: the server responded with a status of (422)/;
 
+const bodyMissing = (message) => missingBodyModule(message, path.join(root, 'web'));
+
 const skip = existsSync(chromiumPath) ? false : `no Chromium at ${chromiumPath}`;
 if (skip && process.env.CI === 'true') throw new Error(`CI=true but ${skip}`);
 
@@ -109,12 +111,11 @@ describe('browser viewer', { skip, timeout: 120000 }, () => {
       { cwd: clipsDir, env: { BVHD_ADMIN_TOKEN: TOKEN } });
     browser = await chromium.launch({
       executablePath: chromiumPath,
-      args: ['--headless', '--no-sandbox', '--disable-gpu', '--disable-background-networking',
-        '--use-angle=swiftshader', '--enable-unsafe-swiftshader'],
+      args: CHROMIUM_ARGS,
     });
     page = await browser.newPage({ viewport: { width: 1200, height: 760 } });
     page.on('console', (message) => {
-      if (message.type() === 'error') consoleErrors.push(message.text());
+      if (message.type() === 'error' && !bodyMissing(message)) consoleErrors.push(message.text());
     });
     page.on('pageerror', (error) => consoleErrors.push(`page error: ${error.message}`));
   });
@@ -126,7 +127,7 @@ describe('browser viewer', { skip, timeout: 120000 }, () => {
   });
 
   test('loads without console errors, streams walk and draws the skeleton', async () => {
-    await page.goto(`${daemon.base}/?clip=walk`);
+    await page.goto(`${daemon.base}/?debug&clip=walk`);
     await waitFor(() => {
       const s = window.bvhd && window.bvhd.state;
       return s && s.connected && s.clipId === 'walk' && s.drawn.count >= 3;
@@ -498,7 +499,7 @@ describe('browser viewer', { skip, timeout: 120000 }, () => {
     });
     const hidpi = await browser.newPage({ viewport: { width: 900, height: 600 }, deviceScaleFactor: 2 });
     try {
-      await hidpi.goto(`${daemon.base}/?clip=swing`);
+      await hidpi.goto(`${daemon.base}/?debug&clip=swing`);
       await hidpi.waitForFunction(() => window.bvhd && window.bvhd.state.drawn.count > 0, null, { timeout: 10000 });
       const size = await hidpi.evaluate(() => {
         const c = document.getElementById('view');
@@ -518,7 +519,7 @@ describe('browser viewer', { skip, timeout: 120000 }, () => {
   test('without the stream it plays over HTTP', async () => {
     const fallback = await browser.newPage({ viewport: { width: 900, height: 600 } });
     try {
-      await fallback.goto(`${daemon.base}/?clip=walk&transport=http`);
+      await fallback.goto(`${daemon.base}/?debug&clip=walk&transport=http`);
       await fallback.waitForFunction(() => window.bvhd && window.bvhd.state.connection.kind === 'http' &&
         window.bvhd.state.drawn.count > 2, null, { timeout: 10000 });
       const first = await fallback.evaluate(() => window.bvhd.state.drawn.frame);

@@ -267,13 +267,15 @@ export function createSkeletonRenderer(gl) {
 //   parents: parent index per joint (-1 for a root), endSites: bool per joint,
 //   offset: [x, y, z] added to every position (display shift),
 //   scale: {boneRadius, jointRadius},
-//   highlight: {hover, selected: joint index or -1, chain: Set of indices}
+//   highlight: {hover, selected: joint index or -1, chain: Set of indices,
+//     hidden: Set of joints not drawn (a reference root that only carries
+//     the body), nor their bones to their children}
 export function buildSkeleton(lists, positions, orientations, parents, endSites, offset, scale, highlight) {
   const s = scratch;
   const count = positions.length;
   for (let j = 0; j < count; j++) {
     const parent = parents[j];
-    if (parent < 0 || parent >= count) continue;
+    if (parent < 0 || parent >= count || (highlight.hidden && highlight.hidden.has(parent))) continue;
     vec3.add(positions[parent], offset, s.from);
     vec3.add(positions[j], offset, s.to);
     const length = vec3.distance(s.from, s.to);
@@ -283,6 +285,7 @@ export function buildSkeleton(lists, positions, orientations, parents, endSites,
       inChain ? palette.chainBone : palette.bone);
   }
   for (let j = 0; j < count; j++) {
+    if (highlight.hidden && highlight.hidden.has(j)) continue;
     let color = endSites[j] ? palette.endSite : palette.joint;
     let radius = endSites[j] ? scale.jointRadius * 0.7 : scale.jointRadius;
     if (highlight.chain.has(j)) color = palette.chain;

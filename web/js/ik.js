@@ -3,11 +3,12 @@
 // messages, or POST /ik when the pose does not come from the stream), the
 // plot of the error after each iteration, and the solver comparison grid.
 //
-// The target is kept in CLIP space (the coordinates the server solves in);
-// the handle is drawn at target + the display offset of the pose.
+// The target is kept in the root joint's frame (the API's space "root"), so
+// it travels with a walking body; the handle is drawn at its world position
+// in the pose drawn last + the display offset of the pose.
 
 import { solveIk } from './api.js';
-import { rayPlane, raySphere, vec3 } from './math.js';
+import { quat, rayPlane, raySphere, vec3 } from './math.js';
 
 export const SOLVERS = ['ccd', 'fabrik', 'dls', 'two_bone'];
 export const COMPARE_SOLVERS = ['ccd', 'fabrik', 'dls'];
@@ -26,19 +27,23 @@ export function createIkState() {
     solver: 'ccd',
     maxIterations: DEFAULT_ITERATIONS, // the budget of the live solve
     pickSlot: 'start',   // which joint the next click on the skeleton sets
-    target: null,        // [x, y, z] clip space, null until placed
+    target: null,        // [x, y, z] clip (world) space in the pose drawn last, null until placed
+    rootTarget: null,    // the same point in the root joint's frame: what is solved for
+    humanLimits: true,   // "limits": "human" (the server's default), else "none"
+    chainLength: null,   // sum of the chain's bone lengths in the pose drawn last
+    startDistance: null, // |start joint − target|: beyond chainLength is out of reach
     endPosition: null,   // the end joint in the last drawn pose (clip space)
     distance: null,      // |endPosition − target|
     reached: null,
     error: null,
     iterations: null,
-    trace: [],           // error after each iteration (POST /ik)
-    tolerance: null,     // the tolerance of the last POST /ik (1e-3 × the chain's length)
+    trace: [],           // error after each iteration (the stream's ik result, or POST /ik's)
+    tolerance: null,     // 1e-3 × the chain's length (the server's default)
     message: '',         // the last IK error from the server
     dragging: false,
     messagesSent: 0,     // stream ik messages
     requestsSent: 0,     // POST /ik
-    comparison: { running: false, rows: [], error: '' },
+    comparison: { running: false, rows: [], error: '', context: null }, // context: what it was run for
   };
 }
 
@@ -98,15 +103,38 @@ function createThrottle(task, intervalMs) {
   };
 }
 
-// The IK controller.
-//   state: the page state (uses state.ik, state.clip, state.transport, state.drawn)
+// Joint indices on the tree path from a to b (both included), in order.
+export function chainIndices(parents, a, b) {
+  if (a < 0 || b < 0) return [];
+  const up = (j) => {
+    const path = [];
+    for (let k = j; k >= 0; k = parents[k]) path.push(k);
+    return path;
+  };
+  const fromA = up(a), fromB = up(b);
+  const common = fromA.find((j) => fromB.includes(j));
+  if (common === undefined) return [];
+  return [...fromA.slice(0, fromA.indexOf(common) + 1), ...fromB.slice(0, fromB.indexOf(common)).reverse()];
+}
+
+// The IK controller: the IK half of the state module's actions (only the
+// state module calls it; it writes state.ik and nothing else).
+//   state: the page state (reads state.clip, state.transport; writes state.ik)
 //   source: the frame source (setIk/clearIk)
-//   hooks: {changed(), poseOverride(frame | null), displayOffset(), view()}
+//   hooks: {changed(), poseOverride(frame | null), displayOffset(), view(), pause()}
+//
+// The target lives in the ROOT joint's frame (the API's "space": "root"):
+// ik.rootTarget is what is sent, ik.target its world position in the pose
+// drawn last, so a target dragged beside the hand walks with the body.
 export function createIkController(state, source, hooks) {
   const ik = state.ik;
   let dragPlane = null; // {point, normal, grab} in display space
+  let root = { position: [0, 0, 0], orientation: [0, 0, 0, 1] }; // of the pose drawn last
 
   const jointIndex = (name) => (state.clip ? state.clip.names.indexOf(name) : -1);
+  const conjugate = (q) => [-q[0], -q[1], -q[2], q[3]];
+  const toWorld = (local) => vec3.add(root.position, quat.rotateVec3(root.orientation, local));
+  const toRoot = (world) => Array.from(quat.rotateVec3(conjugate(root.orientation), vec3.subtract(world, root.position)));
 
   // Where the pose being solved comes from, as POST /ik fields.
   const poseFields = () => {
@@ -117,55 +145,66 @@ export function createIkController(state, source, hooks) {
   // The pose comes from the HTTP solve rather than the stream's frames.
   const solvedOverHttp = () => state.transport.rest || !source.supportsIk;
 
-  const request = () => ({
-    start: ik.start,
-    end: ik.end,
-    target: Array.from(ik.target),
-    solver: ik.solver,
-    iterations: ik.maxIterations,
-  });
+  const request = () => {
+    const body = {
+      start: ik.start, end: ik.end, target: Array.from(ik.rootTarget), space: 'root',
+      solver: ik.solver, iterations: ik.maxIterations,
+    };
+    if (!ik.humanLimits) body.limits = 'none';
+    return body;
+  };
+
+  const clearReadout = () => {
+    ik.reached = ik.error = ik.iterations = null;
+    ik.trace = [];
+  };
+  const clearComparison = () => {
+    if (ik.comparison.running) return;
+    if (ik.comparison.rows.length || ik.comparison.error || ik.comparison.context) {
+      ik.comparison = { running: false, rows: [], error: '', context: null };
+    }
+  };
 
   const streamThrottle = createThrottle(() => {
-    if (!ik.enabled || !ik.target || solvedOverHttp()) return;
+    if (!ik.enabled || !ik.rootTarget || solvedOverHttp()) return;
     if (source.setIk(request())) ik.messagesSent++;
   }, STREAM_INTERVAL_MS);
 
-  // POST /ik: the trace (always), and the pose itself when the stream does
-  // not solve it.
+  // POST /ik: only when the stream does not solve the pose shown (rest
+  // pose, HTTP fallback); the stream's frames carry their own trace.
   let solveKey = '';
   const httpThrottle = createThrottle(async () => {
-    if (!ik.enabled || !ik.target || !state.clip) return;
+    if (!ik.enabled || !ik.rootTarget || !state.clip || !solvedOverHttp()) return;
     const clipId = state.clip.id;
     const body = { clip: clipId, ...request(), ...poseFields() };
     const key = JSON.stringify(body);
     ik.requestsSent++;
     try {
       const result = await solveIk(body);
-      if (!state.clip || state.clip.id !== clipId || !ik.enabled) return;
+      if (!state.clip || state.clip.id !== clipId || !ik.enabled || !solvedOverHttp()) return;
       solveKey = key;
       ik.trace = result.trace || [];
       ik.tolerance = result.tolerance;
       ik.message = '';
-      if (solvedOverHttp()) {
-        ik.reached = result.reached;
-        ik.error = result.error;
-        ik.iterations = result.iterations;
-        hooks.poseOverride(result.frame);
-      }
+      ik.reached = result.reached;
+      ik.error = result.error;
+      ik.iterations = result.iterations;
+      hooks.poseOverride(result.frame);
     } catch (error) {
       if (!state.clip || state.clip.id !== clipId) return;
       solveKey = key; // the same request would fail again: wait for a change
       ik.message = `POST /ik ${error.status || ''}: ${error.message}`;
-      ik.trace = [];
-      if (solvedOverHttp()) hooks.poseOverride(null);
+      clearReadout();
+      hooks.poseOverride(null);
     }
     hooks.changed();
   }, TRACE_INTERVAL_MS);
 
   const send = () => {
-    if (!ik.enabled || !ik.target) return;
-    streamThrottle.request();
-    httpThrottle.request();
+    if (!ik.enabled || !ik.rootTarget) return;
+    ik.message = '';
+    if (solvedOverHttp()) httpThrottle.request();
+    else streamThrottle.request();
   };
 
   const api = {
@@ -178,9 +217,9 @@ export function createIkController(state, source, hooks) {
         httpThrottle.cancel();
         source.clearIk();
         hooks.poseOverride(null);
-        ik.target = null;
-        ik.reached = ik.error = ik.iterations = null;
-        ik.trace = [];
+        ik.target = ik.rootTarget = null;
+        clearReadout();
+        ik.comparison = { running: false, rows: [], error: '', context: null };
       } else {
         api.resetTarget();
       }
@@ -196,10 +235,9 @@ export function createIkController(state, source, hooks) {
         ik.start = chain.start;
         ik.end = chain.end;
       }
-      ik.target = null;
-      ik.trace = [];
-      ik.reached = ik.error = ik.iterations = null;
-      ik.comparison = { running: false, rows: [], error: '' };
+      ik.target = ik.rootTarget = null;
+      clearReadout();
+      ik.comparison = { running: false, rows: [], error: '', context: null };
       solveKey = '';
     },
 
@@ -207,13 +245,21 @@ export function createIkController(state, source, hooks) {
       if (start === ik.start && end === ik.end) return;
       ik.start = start;
       ik.end = end;
-      ik.comparison.rows = [];
+      clearComparison();
       if (ik.enabled) api.resetTarget();
       hooks.changed();
     },
 
     setSolver(solver) {
       ik.solver = solver;
+      clearReadout();
+      send();
+      hooks.changed();
+    },
+
+    setHumanLimits(on) {
+      ik.humanLimits = on;
+      clearComparison();
       send();
       hooks.changed();
     },
@@ -243,41 +289,62 @@ export function createIkController(state, source, hooks) {
 
     // Put the target back on the end joint of the pose drawn next.
     resetTarget() {
-      ik.target = null;
+      ik.target = ik.rootTarget = null;
+      clearReadout();
       hooks.poseOverride(null);
       source.clearIk();
       hooks.changed();
     },
 
-    // After each drawn pose (clip-space positions): place a pending target,
-    // track the end joint, and keep the HTTP solve current.
-    poseDrawn(positions) {
-      if (!ik.enabled) return;
-      const end = jointIndex(ik.end);
+    // After each drawn pose (clip-space positions and orientations, the
+    // frame number or -1): follow the root, place a pending target, track
+    // the end joint, and keep the HTTP solve current.
+    poseDrawn(positions, orientations, frame) {
+      if (!ik.enabled || !state.clip) return;
+      const end = jointIndex(ik.end), start = jointIndex(ik.start);
       if (end < 0 || !positions[end]) return;
+      root = { position: Array.from(positions[0]), orientation: orientations ? Array.from(orientations[0]) : [0, 0, 0, 1] };
       ik.endPosition = Array.from(positions[end]);
-      if (!ik.target) {
-        ik.target = Array.from(positions[end]);
+      const chain = chainIndices(state.clip.parents, start, end);
+      let length = 0;
+      for (let k = 1; k < chain.length; k++) length += vec3.distance(positions[chain[k - 1]], positions[chain[k]]);
+      ik.chainLength = length;
+      if (!solvedOverHttp() || ik.tolerance == null) ik.tolerance = 1e-3 * length; // the server's default
+      if (!ik.rootTarget) {
+        ik.rootTarget = toRoot(positions[end]);
         send();
       }
+      ik.target = Array.from(toWorld(ik.rootTarget));
       ik.distance = vec3.distance(ik.endPosition, ik.target);
-      // the solved pose or the trace is for another frame: solve again
-      const key = JSON.stringify({ clip: state.clip.id, ...request(), ...poseFields() });
-      if (key !== solveKey) httpThrottle.request();
+      ik.startDistance = start >= 0 ? vec3.distance(positions[start], ik.target) : null;
+      const context = ik.comparison.context;
+      if (context && (context.frame !== frame || context.rest !== state.transport.rest)) clearComparison();
+      if (solvedOverHttp()) {
+        const key = JSON.stringify({ clip: state.clip.id, ...request(), ...poseFields() });
+        if (key !== solveKey) httpThrottle.request();
+      }
     },
 
-    // Results carried by a stream frame.
+    // Results carried by a stream frame: its solve, or none (IK is off on
+    // the server after a failure: the readout clears).
     frameReceived(message) {
-      if (!ik.enabled || !message.ik || solvedOverHttp()) return;
+      if (!ik.enabled || solvedOverHttp()) return;
+      if (!message.ik) {
+        if (ik.rootTarget && ik.messagesSent > 0) clearReadout();
+        return;
+      }
       ik.reached = message.ik.reached;
       ik.error = message.ik.error;
       ik.iterations = message.ik.iterations;
+      ik.trace = message.ik.trace || [];
     },
 
     // An error message from the stream: IK is off on the server until the
-    // next ik message.
+    // next ik message, and the readout shows nothing of an earlier solve.
     streamError(message) {
-      if (ik.enabled) ik.message = `stream: ${message.message}`;
+      if (!ik.enabled) return;
+      ik.message = `stream: ${message.message}`;
+      clearReadout();
     },
 
     // The handle in display space: {center, radius} or null.
@@ -289,7 +356,7 @@ export function createIkController(state, source, hooks) {
     // Is the ray on the handle? (a little generous for fingers)
     hitHandle(ray) {
       const handle = api.handle();
-      return !!handle && raySphere(ray, handle.center, handle.radius * 1.4) >= 0;
+      return !!handle && raySphere(ray, handle.center, handle.radius * 1.6) >= 0;
     },
 
     // Start a drag with the ray under the pointer: the plane faces the
@@ -309,13 +376,15 @@ export function createIkController(state, source, hooks) {
 
     // Move the target to where the ray crosses the drag plane.
     dragTo(ray) {
-      if (!dragPlane) return;
+      if (!dragPlane || !ray) return;
       const distance = rayPlane(ray, dragPlane.point, dragPlane.normal);
       if (distance < 0) return;
       const point = vec3.addScaled(ray.origin, ray.direction, distance);
       vec3.add(point, dragPlane.grab, point);
       vec3.subtract(point, hooks.displayOffset(), point);
       ik.target = Array.from(point);
+      ik.rootTarget = toRoot(point);
+      clearComparison();
       send();
       hooks.changed();
     },
@@ -328,18 +397,29 @@ export function createIkController(state, source, hooks) {
     },
 
     // The comparison grid: every solver × iteration budget on the current
-    // chain, target and pose, one POST /ik at a time.
+    // chain, target and pose (playback pauses: a comparison is of one
+    // pose), one POST /ik at a time. The table says what it was run for.
     async runComparison() {
-      if (!state.clip || !ik.target || ik.comparison.running) return;
-      const comparison = { running: true, rows: [], error: '' };
+      if (!state.clip || !ik.rootTarget || ik.comparison.running) return;
+      hooks.pause();
+      const context = {
+        frame: state.transport.rest ? -1 : state.transport.frame, rest: state.transport.rest,
+        t: state.transport.t, target: Array.from(ik.target), tolerance: ik.tolerance,
+        chain: chainIndices(state.clip.parents, jointIndex(ik.start), jointIndex(ik.end)).map((j) => state.clip.names[j]),
+        chainLength: ik.chainLength, startDistance: ik.startDistance,
+        limits: ik.humanLimits ? 'human' : 'none',
+      };
+      const comparison = { running: true, rows: [], error: '', context };
       ik.comparison = comparison;
       hooks.changed();
-      const base = { clip: state.clip.id, start: ik.start, end: ik.end, target: Array.from(ik.target), ...poseFields() };
+      const base = { clip: state.clip.id, ...request(), ...(state.transport.rest ? { rest: true } : { frame: Math.max(0, context.frame) }) };
       try {
         for (const solver of COMPARE_SOLVERS) {
           for (const iterations of COMPARE_ITERATIONS) {
             const result = await solveIk({ ...base, solver, iterations });
             ik.requestsSent++;
+            if (ik.comparison !== comparison) return;
+            context.tolerance = result.tolerance;
             comparison.rows.push({
               solver,
               iterationsAllowed: iterations,

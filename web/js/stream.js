@@ -1,9 +1,13 @@
 // stream.js - where frames come from: the WebSocket stream (subprotocol
-// bvhd.v1 at the URL streamUrlOf() gives), or, when it cannot be reached,
+// bvhd.v1 at the URL streamUrlOf() gives, binary frames version 2:
+// positions and orientations as float32), or, when it cannot be reached,
 // HTTP chunks of /clips/{id}/frames played by a local clock.
 //
 // Both sources deliver frame messages of one shape to onFrame:
-//   {clip, t, frame, time, positions: [[x,y,z]...], orientations: [[x,y,z,w]...], ik?}
+//   {clip, t, frame, time, positions: [[x,y,z]...], orientations: [[x,y,z,w]...],
+//    ik?: {reached, error, iterations, trace}}
+// (from the stream, positions[j] and orientations[j] are float32 views of
+// message.flat = {positions: Float32Array J×3, orientations: Float32Array J×4}).
 // where t is the playback clock in seconds of clip time. createFrameSource()
 // hides which one is in use, switches to HTTP when the socket drops and back
 // when it returns, and re-applies the wanted playback state on every switch.
@@ -33,6 +37,39 @@ export function streamUrlOf(info, page) {
   return `ws://${host}:${info.port}${info.path || '/stream'}`;
 }
 
+// Decode a BVHS binary frame (docs/STREAM.md, "The binary frame") of
+// `clip` into a frame message, or null when it is not version 2.
+export function decodeBinaryFrame(buffer, clip) {
+  if (buffer.byteLength < 32) return null;
+  const view = new DataView(buffer);
+  if (view.getUint32(0, false) !== 0x42564853 || view.getUint32(4, true) !== 2) return null;
+  const joints = view.getUint32(12, true);
+  const word = view.getUint32(24, true);
+  const body = 32 + joints * 28;
+  const traced = word & 1 ? word >>> 16 : 0;
+  if (buffer.byteLength < body + traced * 4) return null;
+  const flat = {
+    positions: new Float32Array(buffer, 32, joints * 3),
+    orientations: new Float32Array(buffer, 32 + joints * 12, joints * 4),
+  };
+  const positions = new Array(joints), orientations = new Array(joints);
+  for (let j = 0; j < joints; j++) {
+    positions[j] = flat.positions.subarray(j * 3, j * 3 + 3);
+    orientations[j] = flat.orientations.subarray(j * 4, j * 4 + 4);
+  }
+  const t = view.getFloat64(16, true);
+  const message = { type: 'frame', clip, t, frame: view.getUint32(8, true), time: t, positions, orientations, flat };
+  if (word & 1) {
+    message.ik = {
+      reached: (word & 2) !== 0,
+      error: view.getFloat32(28, true),
+      iterations: word >>> 16,
+      trace: Array.from(new Float32Array(buffer, body, traced)),
+    };
+  }
+  return message;
+}
+
 // Connect to url; resolves with the source once the server's hello has
 // arrived, rejects when the socket fails or stays silent.
 function openStreamSource(url, handlers) {
@@ -47,6 +84,8 @@ function openStreamSource(url, handlers) {
     let ready = false;
     let closing = false; // close() was called: no onClose
     let ik = null; // the last ik message sent
+    let subscribed = null; // the clip of the binary frames arriving (from "subscribed")
+    socket.binaryType = 'arraybuffer';
     const send = (message) => {
       if (socket.readyState === WebSocket.OPEN) socket.send(JSON.stringify(message));
     };
@@ -63,7 +102,8 @@ function openStreamSource(url, handlers) {
       hello: null,
 
       subscribe(clip, { t, loop, speed, playing }) {
-        send({ type: 'subscribe', clip: clip.id, from: t, loop, speed });
+        subscribed = null; // frames of the old subscription may still arrive
+        send({ type: 'subscribe', clip: clip.id, from: t, loop, speed, format: 'binary', binary_version: 2 });
         if (!playing) {
           send({ type: 'pause' });
           send({ type: 'seek', t });
@@ -88,7 +128,11 @@ function openStreamSource(url, handlers) {
     };
 
     socket.addEventListener('message', (event) => {
-      if (typeof event.data !== 'string') return; // we subscribe to JSON frames only
+      if (typeof event.data !== 'string') {
+        const frame = subscribed ? decodeBinaryFrame(event.data, subscribed) : null;
+        if (frame) handlers.onFrame(frame);
+        return;
+      }
       let message;
       try {
         message = JSON.parse(event.data);
@@ -101,6 +145,9 @@ function openStreamSource(url, handlers) {
           clearTimeout(timer);
           source.hello = message;
           resolve(source);
+          break;
+        case 'subscribed':
+          subscribed = message.clip;
           break;
         case 'frame':
           handlers.onFrame(message);

@@ -1,14 +1,14 @@
 // ui.js - the page's controls and readouts: clip picker, transport
-// (play/pause, step, scrubber, speed, loop, rest pose), view buttons, the
-// IK panel's inputs, the upload token field, the status line and the joint
-// tooltip. Events become calls on `actions`; render(state) writes the
-// state back into the DOM, touching only what changed.
+// (play/pause, step, scrubber, frame field, reverse, slower/faster, speed,
+// loop, rest pose), view buttons, the panel sheet, the shortcuts list, the
+// IK panel's inputs, uploads (file picker, token field), the status line
+// and the joint tooltip. Events become calls on `actions`; render(state)
+// writes the state back into the DOM, touching only what changed.
 
 import { glbUrl } from './api.js';
 import { drawTrace, renderComparison } from './ik.js';
-
-export const MIN_SPEED = 0.1;
-export const MAX_SPEED = 4;
+import { SHORTCUTS } from './input.js';
+import { MAX_SPEED, MIN_SPEED } from './state.js';
 
 // Speed ↔ slider position in [0, 1], logarithmic so 1× sits mid-way.
 const speedFromSlider = (v) => MIN_SPEED * Math.pow(MAX_SPEED / MIN_SPEED, v);
@@ -36,6 +36,21 @@ function setSelectValue(select, value) {
   if (value != null && select.value !== value && document.activeElement !== select) select.value = value;
 }
 
+const point = (p) => `(${p.map((v) => formatNumber(v, 4)).join(', ')})`;
+
+// What a comparison was run for, one line; out of reach says by how much.
+function comparisonLabel(context) {
+  if (!context) return '';
+  const pose = context.rest ? 'rest pose' : `frame ${context.frame}`;
+  let text = `${pose} · target ${point(context.target)} · tolerance ${formatNumber(context.tolerance, 3)} · ` +
+    `chain ${context.chain.join(' → ')} (${context.chain.length} joints) · limits ${context.limits}`;
+  if (context.startDistance != null && context.chainLength != null && context.startDistance > context.chainLength) {
+    text += ` · out of reach: the target is ${formatNumber(context.startDistance, 4)} from ${context.chain[0]}, ` +
+      `the chain is ${formatNumber(context.chainLength, 4)} long`;
+  }
+  return text;
+}
+
 // Bind the page. actions: {selectClip, togglePlay, step, seekFrame, setSpeed,
 // setLoop, setRest, setFollow, resetView, setIkEnabled, setIkChain,
 // setIkSolver, setIkIterations, setPickSlot, runComparison}.
@@ -57,7 +72,22 @@ export function createUi(doc, actions) {
     play: $('play'), stepBack: $('step-back'), stepForward: $('step-forward'),
     scrubber: $('scrubber'), frameLabel: $('frame-label'),
     speed: $('speed'), speedLabel: $('speed-label'), loop: $('loop'), rest: $('rest'),
+    frameInput: $('frame-input'), reverse: $('reverse'), slower: $('slower'), faster: $('faster'),
+    panelToggle: $('panel-toggle'), helpToggle: $('help-toggle'), help: $('help'), helpList: $('help-list'),
+    body: $('body'), bodyRow: $('body-row'), ikLimits: $('ik-limits'), ikCompareLabel: $('ik-compare-label'),
+    ikTableWhole: $('ik-table'), uploadHint: $('upload-hint'), uploadRow: $('upload-row'), uploadFile: $('upload-file'),
   };
+  let syncIterations = false; // the field shows the budget in force after each change
+  let syncFrame = false;
+  let uploadsEnabled = false;
+  let shownMessages = { upload: '', ik: '' };
+  const touch = typeof matchMedia === 'function' && matchMedia('(hover: none)').matches;
+  el.helpList.replaceChildren(...SHORTCUTS.flatMap(([keys, what]) => {
+    const dt = doc.createElement('dt'), dd = doc.createElement('dd');
+    dt.textContent = keys;
+    dd.textContent = what;
+    return [dt, dd];
+  }));
   let scrubbing = false;
   let traceKey = '';
 
@@ -73,9 +103,26 @@ export function createUi(doc, actions) {
   el.speed.addEventListener('input', () => {
     let speed = speedFromSlider(Number(el.speed.value));
     if (Math.abs(speed - 1) < 0.04) speed = 1; // snap to 1×
-    actions.setSpeed(Number(speed.toFixed(2)));
+    actions.setSpeedMagnitude(Number(speed.toFixed(2)));
   });
-  el.speed.addEventListener('dblclick', () => actions.setSpeed(1));
+  el.speed.addEventListener('dblclick', () => actions.setSpeedMagnitude(1));
+  el.reverse.addEventListener('click', () => actions.reverse());
+  el.slower.addEventListener('click', () => actions.changeSpeed(-1));
+  el.faster.addEventListener('click', () => actions.changeSpeed(1));
+  el.frameInput.addEventListener('change', () => {
+    const n = Number(el.frameInput.value);
+    if (el.frameInput.value !== '' && Number.isInteger(n)) actions.seekFrame(n);
+    syncFrame = true;
+  });
+  el.panelToggle.addEventListener('click', () => actions.togglePanel());
+  el.helpToggle.addEventListener('click', () => actions.toggleHelp());
+  el.body.addEventListener('change', () => actions.setBody(el.body.checked));
+  el.ikLimits.addEventListener('change', () => actions.setIkHumanLimits(el.ikLimits.checked));
+  el.uploadFile.addEventListener('change', () => {
+    const file = el.uploadFile.files[0];
+    el.uploadFile.value = '';
+    if (file) actions.upload(file);
+  });
   el.loop.addEventListener('change', () => actions.setLoop(el.loop.checked));
   el.rest.addEventListener('change', () => actions.setRest(el.rest.checked));
   el.follow.addEventListener('change', () => actions.setFollow(el.follow.checked));
@@ -84,27 +131,15 @@ export function createUi(doc, actions) {
   el.ikStart.addEventListener('change', () => actions.setIkChain(el.ikStart.value, el.ikEnd.value));
   el.ikEnd.addEventListener('change', () => actions.setIkChain(el.ikStart.value, el.ikEnd.value));
   el.ikSolver.addEventListener('change', () => actions.setIkSolver(el.ikSolver.value));
-  el.ikMaxIterations.addEventListener('change', () =>
-    actions.setIkIterations(Number(el.ikMaxIterations.value)));
+  el.ikMaxIterations.addEventListener('change', () => {
+    const text = el.ikMaxIterations.value.trim();
+    actions.setIkIterations(text === '' ? NaN : Number(text));
+    syncIterations = true; // an invalid entry snaps back to the budget
+  });
   for (const radio of el.pickSlots) {
     radio.addEventListener('change', () => { if (radio.checked) actions.setPickSlot(radio.value); });
   }
   el.ikCompare.addEventListener('click', () => actions.runComparison());
-
-  // Keys: space plays or pauses, arrows step; not while typing or choosing.
-  doc.addEventListener('keydown', (event) => {
-    const t = event.target;
-    const typing = t instanceof HTMLSelectElement || t instanceof HTMLTextAreaElement ||
-      (t instanceof HTMLInputElement && !['range', 'checkbox', 'radio', 'button'].includes(t.type));
-    if (typing || event.ctrlKey || event.metaKey || event.altKey) return;
-    if (event.key === ' ') {
-      event.preventDefault();
-      actions.togglePlay();
-    } else if (event.key === 'ArrowLeft' || event.key === 'ArrowRight') {
-      event.preventDefault();
-      actions.step(event.key === 'ArrowLeft' ? -1 : 1);
-    }
-  });
 
   const ui = {
     elements: el,
@@ -132,7 +167,7 @@ export function createUi(doc, actions) {
     },
 
     setDropping(on) {
-      el.dropOverlay.hidden = !on;
+      el.dropOverlay.hidden = !(on && uploadsEnabled);
     },
 
     // The joint name under the pointer at (x, y) in stage pixels, or hide.
@@ -160,7 +195,7 @@ export function createUi(doc, actions) {
       setSelectValue(el.clipSelect, state.clipId);
       const clip = state.clip;
       setText(el.clipInfo, clip
-        ? `${clip.names.length} joints · ${clip.frameCount} frames · ${formatNumber(clip.fps, 4)} fps · ${formatNumber(clip.scale.size, 3)} units tall`
+        ? `${clip.names.length} joints · ${clip.frameCount} frames · ${formatNumber(clip.fps, 4)} fps · ${formatNumber(clip.height, 4)} units tall`
         : '');
       const glb = state.clipId ? glbUrl(state.clipId) : '';
       if (el.downloadGlb.getAttribute('href') !== glb) {
@@ -188,11 +223,25 @@ export function createUi(doc, actions) {
       if (!scrubbing && el.scrubber.value !== String(Math.max(0, tr.frame))) el.scrubber.value = String(Math.max(0, tr.frame));
       setText(el.frameLabel, tr.rest ? 'rest pose'
         : `frame ${Math.max(0, tr.frame)} / ${last} · ${tr.t.toFixed(3)} s`);
+      el.frameInput.max = String(last);
+      if ((syncFrame || doc.activeElement !== el.frameInput) && el.frameInput.value !== String(Math.max(0, tr.frame))) {
+        el.frameInput.value = String(Math.max(0, tr.frame));
+      }
+      syncFrame = false;
       if (document.activeElement !== el.speed) {
-        const position = String(sliderFromSpeed(tr.speed));
+        const position = String(sliderFromSpeed(Math.abs(tr.speed)));
         if (Math.abs(Number(el.speed.value) - Number(position)) > 0.002) el.speed.value = position;
       }
       setText(el.speedLabel, `${tr.speed.toFixed(2)}×`);
+      el.reverse.setAttribute('aria-pressed', String(tr.speed < 0));
+      el.reverse.classList.toggle('on', tr.speed < 0);
+      el.slower.disabled = Math.abs(tr.speed) <= MIN_SPEED + 1e-9;
+      el.faster.disabled = Math.abs(tr.speed) >= MAX_SPEED - 1e-9;
+      doc.body.classList.toggle('panel-closed', !state.panelOpen);
+      el.panelToggle.setAttribute('aria-expanded', String(state.panelOpen));
+      el.help.hidden = !state.help;
+      el.bodyRow.hidden = !state.body.available;
+      el.body.checked = state.body.enabled;
       el.loop.checked = tr.loop;
       el.rest.checked = tr.rest;
       el.follow.checked = state.followCamera;
@@ -204,7 +253,8 @@ export function createUi(doc, actions) {
         const p = state.drawn.positions[selected];
         setText(el.selection, `${names[selected]} (#${selected}) at ${p.map((v) => formatNumber(v, 4)).join(', ')}`);
       } else {
-        setText(el.selection, 'Hover a joint to see its name; click to select it.');
+        setText(el.selection, touch ? 'Tap a joint to select it and see its name.'
+          : 'Point at a joint to see its name; click it to select it.');
       }
 
       // IK panel
@@ -217,8 +267,10 @@ export function createUi(doc, actions) {
       setSelectValue(el.ikStart, ik.start);
       setSelectValue(el.ikEnd, ik.end);
       setSelectValue(el.ikSolver, ik.solver);
-      if (doc.activeElement !== el.ikMaxIterations && el.ikMaxIterations.value !== String(ik.maxIterations))
+      if ((syncIterations || doc.activeElement !== el.ikMaxIterations) && el.ikMaxIterations.value !== String(ik.maxIterations))
         el.ikMaxIterations.value = String(ik.maxIterations);
+      syncIterations = false;
+      el.ikLimits.checked = ik.humanLimits;
       for (const radio of el.pickSlots) radio.checked = radio.value === ik.pickSlot;
       const live = ik.enabled && ik.target;
       setText(el.ikReached, live && ik.reached != null ? (ik.reached ? 'yes' : 'no') : '–');
@@ -236,10 +288,27 @@ export function createUi(doc, actions) {
       setText(el.ikCompareStatus, ik.comparison.running ? `running ${ik.comparison.rows.length} / 12…`
         : ik.comparison.error ? `failed: ${ik.comparison.error}` : ik.comparison.rows.length ? `${ik.comparison.rows.length} runs` : '');
       renderComparison(el.ikTable, ik.comparison.rows);
+      el.ikTableWhole.hidden = !ik.enabled || ik.comparison.rows.length === 0;
+      setText(el.ikCompareLabel, ik.enabled ? comparisonLabel(ik.comparison.context) : '');
 
       // upload
+      uploadsEnabled = state.uploadsEnabled;
+      el.uploadRow.hidden = !state.uploadsEnabled;
+      setText(el.uploadHint, state.uploadsEnabled
+        ? 'Choose a .bvh file, or drop one anywhere on the page, to add it as a clip.'
+        : 'Uploads are off on this server (it has no admin token).');
       setText(el.uploadMessage, state.upload.status === 'error' ? '' : state.upload.message);
       setText(el.uploadError, state.upload.status === 'error' ? state.upload.error : '');
+
+      // a new message is brought into view (the panel scrolls, a closed sheet opens)
+      const messages = { upload: el.uploadError.textContent, ik: el.ikMessage.textContent };
+      for (const [key, element] of [['upload', el.uploadError], ['ik', el.ikMessage]]) {
+        if (messages[key] && messages[key] !== shownMessages[key]) {
+          if (!state.panelOpen) actions.togglePanel(true);
+          requestAnimationFrame(() => element.scrollIntoView({ block: 'nearest' }));
+        }
+      }
+      shownMessages = messages;
     },
   };
   return ui;

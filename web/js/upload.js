@@ -1,6 +1,8 @@
-// upload.js - drop a .bvh file on the page to upload it as a clip
-// (PUT /clips/{id}, id from the file name). The admin token is asked once,
-// in the page, and kept in sessionStorage; a refused token is forgotten.
+// upload.js - upload a .bvh file as a clip (PUT /clips/{id}, id from the
+// file name), dropped on the page or chosen with the file picker. The admin
+// token is asked once, in the page, and kept in sessionStorage; a refused
+// token is forgotten. createUploader() is part of the state module (it
+// writes state.upload); attachDrop() is the DOM half, used by input.js.
 
 import { putClip } from './api.js';
 
@@ -30,14 +32,11 @@ function describe(error) {
   return error.status ? `${error.status} ${error.code}: ${error.message}` : error.message;
 }
 
-// Handle drops on `target`.
-//   state: the page state (uses state.upload)
-//   hooks: {changed(), askToken(): Promise<string | null>, uploaded(info), dropping(on)}
-export function attachUploads(target, state, hooks) {
+// The uploader: send(file) uploads one File and reports in state.upload.
+//   state: the page state (writes state.upload)
+//   hooks: {changed(), askToken(): Promise<string | null>, uploaded(info, id), uploadsEnabled()}
+export function createUploader(state, hooks) {
   const upload = state.upload;
-  let depth = 0;
-
-  const hasFiles = (event) => event.dataTransfer && Array.from(event.dataTransfer.types || []).includes('Files');
 
   const fail = (text) => {
     upload.status = 'error';
@@ -98,6 +97,17 @@ export function attachUploads(target, state, hooks) {
     }
   };
 
+  return {
+    send(file) {
+      return send(file).catch((error) => fail(`upload failed: ${error.message}`));
+    },
+  };
+}
+
+// Drops of files on `target`: hooks {dropping(on), file(File)}.
+export function attachDrop(target, hooks) {
+  let depth = 0;
+  const hasFiles = (event) => event.dataTransfer && Array.from(event.dataTransfer.types || []).includes('Files');
   target.addEventListener('dragenter', (event) => {
     if (!hasFiles(event)) return;
     event.preventDefault();
@@ -118,6 +128,6 @@ export function attachUploads(target, state, hooks) {
     depth = 0;
     hooks.dropping(false);
     const file = event.dataTransfer && event.dataTransfer.files[0];
-    if (file) send(file).catch((error) => fail(`upload failed: ${error.message}`));
+    if (file) hooks.file(file);
   });
 }
