@@ -204,7 +204,12 @@ export function createStore(env) {
     },
     displayOffset: () => (state.transport.rest ? state.restOffset : ZERO),
     view: () => state.view,
-    pause: () => { if (state.transport.playing) actions.togglePlay(); },
+    // pause on the frame shown (frames already on their way land before the seek's)
+    pause: () => {
+      if (!state.transport.playing) return;
+      actions.togglePlay();
+      if (!state.transport.rest) actions.seekFrame(state.transport.frame);
+    },
   });
 
   const uploader = createUploader(state, {
