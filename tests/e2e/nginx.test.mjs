@@ -259,7 +259,7 @@ describe('nginx with TLS in front of two bvhd (config/nginx.conf)', { skip, time
     const pageErrors = [];
     page.on('pageerror', (error) => pageErrors.push(error.message));
 
-    await page.goto(`${origin}/?clip=walk`);
+    await page.goto(`${origin}/?debug&clip=walk`);
     await page.waitForFunction(() => window.bvhd && window.bvhd.state.connection.kind === 'stream'
       && window.bvhd.state.stats.framesReceived >= 20, null, { timeout: 20000, polling: 50 })
       .catch(async (error) => {

@@ -164,8 +164,12 @@ describe('the viewer at 1400×900 and 390×844 on real rigs', { skip, timeout: 2
         const ik = window.bvhd.state.ik;
         return !ik.dragging && ik.reached === true && ik.distance < ik.tolerance && ik.trace.length > 0;
       }, null, { timeout: 10000 });
+      // a budget that lets CCD converge on every frame of the walk
+      await page.fill('#ik-max-iterations', '200');
+      await page.press('#ik-max-iterations', 'Enter');
+      await page.waitForFunction(() => window.bvhd.state.ik.maxIterations === 200);
       const sentBefore = await page.evaluate(() => window.bvhd.state.ik.requestsSent);
-      await page.keyboard.press('Space');
+      await page.click('#play');
       await page.waitForFunction(() => window.bvhd.state.transport.playing);
       await page.waitForTimeout(300);
       const began = Date.now();
@@ -173,20 +177,21 @@ describe('the viewer at 1400×900 and 390×844 on real rigs', { skip, timeout: 2
       while (Date.now() - began < 2000) {
         seen.push(await page.evaluate(() => {
           const s = window.bvhd.state;
-          return { d: s.ik.distance, tol: s.ik.tolerance, z: s.drawn.positions[0][2], frame: s.drawn.frame };
+          return { d: s.ik.distance, error: s.ik.error, tol: s.ik.tolerance, z: s.drawn.positions[0][2], frame: s.drawn.frame };
         }));
         await page.waitForTimeout(100);
       }
       const worst = Math.max(...seen.map((x) => x.d));
       const walked = Math.max(...seen.map((x) => x.z)) - Math.min(...seen.map((x) => x.z));
       assert.ok(walked > 30, `the hips moved ${walked} units`);
-      assert.ok(worst <= seen[0].tol * 1.5, `end → target at most ${worst} while playing (tolerance ${seen[0].tol})`);
+      // float32 positions of a body 400 units from the origin: a little slack over the tolerance
+      assert.ok(worst <= seen[0].tol * 1.5, `end → target at most ${worst} while playing (tolerance ${seen[0].tol}): ${JSON.stringify(seen)}`);
       assert.equal(await page.evaluate(() => window.bvhd.state.ik.requestsSent), sentBefore,
         'no POST /ik while the stream solves: its frames carry the trace');
 
       // far out of reach, then compare (the comparison pauses)
       const far = await page.evaluate(() => window.bvhd.project(window.bvhd.handle().center));
-      await page.keyboard.press('Space');
+      await page.click('#play');
       await page.mouse.move(far.x, far.y);
       await page.mouse.down();
       for (let i = 1; i <= 10; i++) {
@@ -224,7 +229,7 @@ describe('the viewer at 1400×900 and 390×844 on real rigs', { skip, timeout: 2
       await page.selectOption('#ik-solver', 'ccd');
       await page.fill('#ik-max-iterations', '0');
       await page.press('#ik-max-iterations', 'Enter');
-      await page.waitForFunction(() => document.getElementById('ik-max-iterations').value === '20');
+      await page.waitForFunction(() => document.getElementById('ik-max-iterations').value === '200');
     } finally {
       await page.close();
     }
