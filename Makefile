@@ -124,7 +124,12 @@ $(BUILD)/bench/bench_ik: bench/bench_ik.c $(call rel_objs,$(CORE_SRC))
 	@mkdir -p $(dir $@)
 	$(CC) $(WARN) $(OPT) -Isrc $^ -lm -o $@
 
-bench: $(BUILD)/bench/bench_core $(BUILD)/bench/bench_ik $(BUILD)/bvhd
+# the stream benchmark's load client (libwebsockets' client API)
+$(BUILD)/bench/bench_stream_client: bench/bench_stream_client.c | deps
+	@mkdir -p $(dir $@)
+	$(CC) $(WARN) $(OPT) $< $(PKG_CFLAGS) $(PKG_LIBS) -lpthread -lm -o $@
+
+bench: $(BUILD)/bench/bench_core $(BUILD)/bench/bench_ik $(BUILD)/bench/bench_stream_client $(BUILD)/bvhd
 	$(BUILD)/bench/bench_core $(BVHD_SHARED_BVH)
 	$(BUILD)/bench/bench_ik clips/walk.bvh
 	bench/bench_http.sh $(BUILD)/bvhd

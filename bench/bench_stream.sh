@@ -5,20 +5,26 @@
 #
 # Builds nothing. Starts `BVHD_BINARY serve` on the project's clips/ (access
 # log off, ws_max_clients raised, loopback, free ports) from a temporary
-# config, runs bench/bench_stream.mjs against it (N concurrent 60 fps
-# streams of walk, JSON then binary, N = 50, 100, 200, ... until under 99 %
-# of frames arrive on time), and stops the daemon. The definitions (on time,
-# expected, CPU per 1000 frames) are at the top of bench/bench_stream.mjs;
-# the load client shares the machine's cores with bvhd, and says so.
+# config, runs a load client against it (N concurrent 60 fps streams of
+# walk, JSON then binary, growing N until under 99 % of frames arrive on
+# time), and stops the daemon. The load client is build/bench/
+# bench_stream_client (C, libwebsockets; `make build/bench/bench_stream_client`),
+# or bench/bench_stream.mjs (Node) with BENCH_STREAM_CLIENT=node. The
+# definitions (on time, expected, CPU per 1000 frames) are at the top of
+# both; the load client shares the machine's cores with bvhd and prints its
+# own CPU share. The last line is
+#   SUMMARY stream json_streams=N binary_streams=N json_cpu_ms_per_1000=X binary_cpu_ms_per_1000=Y
+# (the C client's; `make bench` parses it).
 #
 # Knobs (environment): BENCH_STREAM_WINDOW (s measured per step, default 3),
-# BENCH_STREAM_LEVELS (default 50,100,200,400,800,1600,3200),
-# BENCH_STREAM_FPS (60), BENCH_STREAM_BUDGET (s for the client, default 75).
-# About 60-80 s with the defaults.
+# BENCH_STREAM_LEVELS (C: 500,1000,2000,3000; node: 50,100,...,3200),
+# BENCH_STREAM_FPS (60), BENCH_STREAM_THREADS (C client threads, 1),
+# BENCH_STREAM_CLIENT (c or node), BENCH_STREAM_BUDGET (node: s, 75).
+# About 40-80 s with the defaults.
 #
-# Needs node and the npm package ws (npm ci in the project). Exit status is 1
-# when something is missing or the daemon does not come up; speed never
-# decides the exit status.
+# Needs curl; the Node client needs node and the npm package ws (npm ci).
+# Exit status is 1 when something is missing or the daemon does not come up;
+# speed never decides the exit status.
 set -euo pipefail
 
 self=$(basename "$0")
@@ -32,8 +38,15 @@ die() {
 bvhd=${1:-$root/build/bvhd}
 [ -x "$bvhd" ] || die "no bvhd binary at $bvhd (build it with make)"
 bvhd=$(cd "$(dirname "$bvhd")" && pwd)/$(basename "$bvhd")
-command -v node >/dev/null 2>&1 || die "node is missing"
-[ -d "$root/node_modules/ws" ] || die "the npm package ws is missing: run npm ci in $root"
+client=${BENCH_STREAM_CLIENT:-c}
+client_bin=${BENCH_STREAM_CLIENT_BIN:-$root/build/bench/bench_stream_client}
+if [ "$client" = node ]; then
+    command -v node >/dev/null 2>&1 || die "node is missing"
+    [ -d "$root/node_modules/ws" ] || die "the npm package ws is missing: run npm ci in $root"
+else
+    [ -x "$client_bin" ] || die "no load client at $client_bin (make build/bench/bench_stream_client)"
+    command -v curl >/dev/null 2>&1 || die "curl is missing"
+fi
 [ -r "$root/clips/walk.bvh" ] || die "no clip at $root/clips/walk.bvh"
 
 tmp=
@@ -83,9 +96,19 @@ done
 
 echo "bvhd: $bvhd (pid $bvhd_pid), http://127.0.0.1:$http_port/"
 status=0
-node "$root/bench/bench_stream.mjs" --url "http://127.0.0.1:$http_port" --pid "$bvhd_pid" \
-    --fps "${BENCH_STREAM_FPS:-60}" --window "${BENCH_STREAM_WINDOW:-3}" \
-    --levels "${BENCH_STREAM_LEVELS:-50,100,200,400,800,1600,3200}" \
-    --budget "${BENCH_STREAM_BUDGET:-75}" || status=$?
+if [ "$client" = node ]; then
+    node "$root/bench/bench_stream.mjs" --url "http://127.0.0.1:$http_port" --pid "$bvhd_pid" \
+        --fps "${BENCH_STREAM_FPS:-60}" --window "${BENCH_STREAM_WINDOW:-3}" \
+        --levels "${BENCH_STREAM_LEVELS:-50,100,200,400,800,1600,3200}" \
+        --budget "${BENCH_STREAM_BUDGET:-75}" || status=$?
+else
+    ws_port=$(curl -sf --max-time 5 "http://127.0.0.1:$http_port/stream-info" | sed -n 's/.*"port":\([0-9][0-9]*\).*/\1/p')
+    duration=$(curl -sf --max-time 5 "http://127.0.0.1:$http_port/clips/walk" | sed -n 's/.*"duration":\([0-9.eE+-][0-9.eE+-]*\).*/\1/p')
+    [ -n "$ws_port" ] && [ -n "$duration" ] || die "no stream port or no clip walk at http://127.0.0.1:$http_port/"
+    "$client_bin" --port "$ws_port" --pid "$bvhd_pid" --duration "$duration" \
+        --fps "${BENCH_STREAM_FPS:-60}" --window "${BENCH_STREAM_WINDOW:-3}" \
+        --levels "${BENCH_STREAM_LEVELS:-500,1000,2000,3000}" \
+        --threads "${BENCH_STREAM_THREADS:-1}" || status=$?
+fi
 kill -0 "$bvhd_pid" 2>/dev/null || { cat "$tmp/bvhd.log" >&2; die "bvhd died during the benchmark"; }
 exit "$status"
