@@ -13,13 +13,26 @@ static const char LIVE_REFUSAL[] = "a live subscription follows the shared clock
  * ====================================================================== */
 
 /* The frame that shows clip time `raw` (not live): placed by
- * sample_locate, then snapped to a whole frame within PLAYER_EXACT_FRAMES. */
+ * sample_locate, then put on the grid (k · grid_s from the start of the
+ * clip; looping, a grid point at or past the duration is 0; not looping,
+ * one past the last frame is the last frame), then snapped to a whole frame
+ * within PLAYER_EXACT_FRAMES. */
 static player_frame resolve(const player *p, double raw)
 {
     player_frame f = {0};
     double position = 0.0;
     if (sample_locate(p->frame_time_s, p->frame_count, raw, p->loop, &position, NULL))
         position = 0.0; /* not reached: times stay finite and the clip valid */
+    double k = floor(position * p->frame_time_s / p->grid_s + 0.5);
+    double t = k * p->grid_s;
+    double duration = p->frame_count * p->frame_time_s, last = duration - p->frame_time_s;
+    if (p->loop && t > duration - 1e-9 * p->grid_s) {
+        k = 0.0;
+        t = 0.0;
+    } else if (!p->loop && t > last) {
+        t = last;
+    }
+    position = t / p->frame_time_s;
     double nearest = floor(position + 0.5);
     if (fabs(position - nearest) < PLAYER_EXACT_FRAMES) {
         if (nearest >= p->frame_count) /* looping, a hair below the duration: frame 0 */
@@ -31,8 +44,18 @@ static player_frame resolve(const player *p, double raw)
         f.frame = p->frame_count - 1;
     f.position = position;
     f.exact = position == (double)f.frame;
-    f.t = f.exact ? f.frame * p->frame_time_s : position * p->frame_time_s;
+    f.t = f.exact ? f.frame * p->frame_time_s : t;
+    f.grid = (long long)k;
     return f;
+}
+
+/* The grid step of a player: |speed| / fps clip seconds (1 / fps while the
+ * speed is 0), the clip's frame time when live. */
+static double grid_step(const player *p)
+{
+    if (p->live)
+        return p->frame_time_s;
+    return (p->speed != 0.0 ? fabs(p->speed) : 1.0) / p->fps;
 }
 
 /* Frame boundaries of the live channel passed by `realtime`. */
@@ -53,6 +76,7 @@ static player_frame live_frame(const player *p, double realtime)
     f.t = f.frame * p->frame_time_s;
     f.exact = true;
     f.live = true;
+    f.grid = f.frame;
     return f;
 }
 
@@ -141,6 +165,7 @@ int player_init(player *p, double frame_time_s, int frame_count, const player_op
     p->fps = o->live ? own_fps : fps;
     p->speed = o->live ? 1.0 : o->speed;
     p->loop = o->live ? true : o->loop;
+    p->grid_s = grid_step(p);
     anchor_at(p, o->live ? 0.0 : o->from_t, now);
     restart_schedule(p, now);
     return 0;
@@ -156,6 +181,7 @@ int player_rebind(player *p, double frame_time_s, int frame_count, double now, b
     p->frame_count = frame_count;
     if (p->live) {
         p->fps = 1.0 / frame_time_s;
+        p->grid_s = grid_step(p);
         return 0;
     }
     anchor_at(p, raw, now);
@@ -295,8 +321,10 @@ int player_set_speed(player *p, double speed, double now, bvhd_error *err)
     int rc = refuse_live(p, "speed", err);
     if (rc || (rc = check_speed(speed, err)))
         return rc;
-    anchor_at(p, raw_time(p, now), now);
+    double raw = raw_time(p, now);
     p->speed = speed;
+    p->grid_s = grid_step(p);
+    anchor_at(p, raw, now); /* on the new grid */
     restart_schedule(p, now);
     return 0;
 }

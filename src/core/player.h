@@ -32,6 +32,16 @@
  *   - loop == false: the tick that reaches the last frame (speed > 0) or
  *     frame 0 (speed < 0) ends playback: the player pauses there, ended.
  *
+ * THE FRAME GRID: every clip time a player shows lies on the grid
+ * k · grid_s of clip time from the start of the clip (k = 0, 1, ...), with
+ * grid_s = |speed| / fps (1 / fps while the speed is 0; the clip's frame
+ * time when live). Seeks, pauses and speed changes snap to the nearest grid
+ * point (a speed change to its new grid); looping, a grid point at or past
+ * the duration is 0, and not looping, a grid point past the last frame
+ * shows the last frame. So every player of a clip with the same grid_s and
+ * loop shows the same poses at the same k (player_frame.grid), and a
+ * server can encode each once for all of them (src/server/grid.h).
+ *
  * A frame whose position is within 1e-6 of a whole frame is that frame
  * exactly (exact = true, t = frame · frame_time_s): the caller can serve a
  * cached frame. When looping, a position a hair below frame_count is
@@ -84,6 +94,7 @@ typedef struct {
     int frame_count;
     /* the subscription */
     double fps, speed;
+    double grid_s;                /* the grid step, clip seconds (see THE FRAME GRID) */
     bool loop, live;
     bool paused;
     bool ended;                   /* paused by reaching the end (loop == false) */
@@ -100,6 +111,8 @@ typedef struct {
     int frame;         /* the clip frame at or just before t, 0 … frame_count - 1 */
     double position;   /* fractional frame index, frame <= position < frame + 1 */
     bool exact;        /* position == frame (snapped within PLAYER_EXACT_FRAMES) */
+    long long grid;    /* k: t is grid point k (min(k · grid_s, last frame) when not
+                        * looping); live: the frame */
     bool live;         /* shown by a live player */
     bool ended;        /* this frame ended playback: send "end" (t) after it */
 } player_frame;
@@ -163,7 +176,8 @@ int player_pause(player *p, double now, bvhd_error *err);
  * ends it again at once (seek first to play it again). */
 int player_resume(player *p, double now, bvhd_error *err);
 
-/* Jump to clip time t (any finite number, placed: wrapped or clamped);
+/* Jump to clip time t (any finite number, placed: wrapped or clamped, then
+ * snapped to the nearest grid point);
  * clears ended, keeps paused as it is, restarts the schedule. */
 int player_seek_time(player *p, double t, double now, bvhd_error *err);
 

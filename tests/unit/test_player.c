@@ -285,10 +285,17 @@ static void test_loop_wrap_at_duration(void **state)
     assert_int_equal(player_seek_time(&p, 4.0 - 1e-9, 1.0, NULL), 0);
     assert_near(player_time(&p, 1.0), 0.0, 0.0);
     assert_frame((player_frame[]){tick(&p, 1.0)}, 0, true);
-    /* half-way between the last frame and the duration blends into frame 0 */
+    /* half-way between the last frame and the duration: at 30 fps the grid
+     * point nearest is 120/30, the duration, so frame 0 */
     assert_int_equal(player_seek_time(&p, 4.0 - 0.5 / 30.0, 2.0, NULL), 0);
     player_frame f = tick(&p, 2.0);
-    assert_true(f.frame == 119 && !f.exact);
+    assert_frame(&f, 0, true);
+    assert_true(f.grid == 0);
+    /* at 60 fps it is grid point 239, which blends into frame 0 */
+    p = make(60, 1.0, 0.0, true, 0.0);
+    assert_int_equal(player_seek_time(&p, 4.0 - 0.5 / 30.0, 2.0, NULL), 0);
+    f = tick(&p, 2.0);
+    assert_true(f.frame == 119 && !f.exact && f.grid == 239);
     assert_near(f.position, 119.5, 1e-9);
     /* the doc's tiny clip: 2 frames of 0.5 s at 30 fps, speed 15: every
      * frame on a clip frame, alternating, t in [0, 1) */
@@ -301,6 +308,55 @@ static void test_loop_wrap_at_duration(void **state)
         assert_true(g.exact && g.frame == k % 2);
         assert_near(g.t, 0.5 * (k % 2), 0.0);
     }
+}
+
+/* ---- the frame grid ------------------------------------------------------------------- */
+
+/* Two players of the same grid (fps, |speed|, loop) started at different
+ * moments and clip times show the same t for the same grid point; seeks
+ * snap to the nearest grid point; a speed change moves to the new grid. */
+static void test_frame_grid(void **state)
+{
+    (void)state;
+    player a = make(60, 1, 0.0, true, 0.0);
+    player b = make(60, 1, 1.0 + 0.3 / 60.0, true, 0.123); /* snaps to 60/60 */
+    assert_near(a.grid_s, 1.0 / 60.0, 0.0);
+    assert_near(player_time(&b, 0.123), 1.0, 0.0);
+    for (int k = 0; k < 300; k++) {
+        player_frame fa = tick(&a, k / 60.0), fb = tick(&b, 0.123 + k / 60.0);
+        assert_true(fa.grid == k % 240 && fb.grid == (k + 60) % 240);
+        if (k >= 60) { /* a is where b was 60 ticks earlier: re-run b's grid point */
+            player c = make(60, 1, fa.t, true, 5.0);
+            player_frame fc = tick(&c, 5.0);
+            assert_true(fc.grid == fa.grid && fc.t == fa.t && fc.frame == fa.frame);
+        }
+        assert_near(fa.t, (k % 240) / 60.0, 1e-12);
+    }
+    /* seek: nearest grid point, ties up */
+    assert_int_equal(player_seek_time(&a, 0.51 / 60.0, 10.0, NULL), 0);
+    assert_near(player_time(&a, 10.0), 1.0 / 60.0, 0.0);
+    assert_int_equal(player_seek_time(&a, 2.49 / 60.0, 10.0, NULL), 0);
+    assert_near(player_time(&a, 10.0), 2.0 / 60.0, 1e-15);
+    /* speed 2 at 60 fps: the grid of 30 fps at speed 1 (2/60 = 1/30) */
+    assert_int_equal(player_set_speed(&a, 2.0, 10.0, NULL), 0);
+    assert_near(a.grid_s, 1.0 / 30.0, 1e-18);
+    player_frame f = tick(&a, 10.0);
+    assert_true(f.grid == 1 && f.exact && f.frame == 1); /* 2/60 is grid point 1 of 1/30 */
+    f = tick(&a, 10.0 + 1.0 / 60.0);
+    assert_true(f.grid == 2 && f.exact && f.frame == 2);
+    /* speed 0 holds a grid point of 1 / fps; negative speeds share |speed|'s grid */
+    assert_int_equal(player_set_speed(&a, -2.0, 11.0, NULL), 0);
+    assert_near(a.grid_s, 1.0 / 30.0, 1e-18);
+    assert_int_equal(player_set_speed(&a, 0.0, 12.0, NULL), 0);
+    assert_near(a.grid_s, 1.0 / 60.0, 0.0);
+    /* live: the grid is the clip's frames */
+    player_options o = player_options_default();
+    o.live = true;
+    player live;
+    assert_int_equal(player_init(&live, FT, FRAMES, &o, 0.0, NULL), 0);
+    player_frame l = {0};
+    player_tick(&live, 0.0, 1000.5, &l);
+    assert_true(l.grid == l.frame && l.live);
 }
 
 /* ---- the end of a clip that does not loop ---------------------------------------------- */
@@ -339,14 +395,15 @@ static void test_end_forward(void **state)
     assert_int_equal(player_resume(&p, 3.0, NULL), 0);
     assert_frame((player_frame[]){tick(&p, 3.0)}, 100, true);
 
-    /* a schedule that overshoots the last frame (7 fps: 3.8, 3.943, 4.086)
-     * ends on the last frame exactly */
+    /* a schedule that overshoots the last frame ends on the last frame
+     * exactly: at 7 fps `from` 3.8 snaps to the grid point 27/7 = 3.857,
+     * and the next, 28/7 = 4, is past the last frame */
     p = make(7, 1, 3.8, false, 0.0);
-    assert_false(tick(&p, 0.0).ended);
-    f = tick(&p, 1.0 / 7.0);
+    f = tick(&p, 0.0);
     assert_false(f.ended);
-    assert_true(f.frame == 118 && !f.exact);
-    f = tick(&p, 2.0 / 7.0);
+    assert_true(f.frame == 115 && !f.exact && f.grid == 27);
+    assert_near(f.t, 27.0 / 7.0, 1e-12);
+    f = tick(&p, 1.0 / 7.0);
     assert_true(f.ended);
     assert_frame(&f, 119, true);
     assert_near(player_time(&p, 5.0), LAST, 0.0);
@@ -584,6 +641,7 @@ int main(void)
         cmocka_unit_test(test_end_forward),
         cmocka_unit_test(test_end_backward),
         cmocka_unit_test(test_seek_reports_the_state),
+        cmocka_unit_test(test_frame_grid),
         cmocka_unit_test(test_speed_change_keeps_clip_time),
         cmocka_unit_test(test_live_frames),
         cmocka_unit_test(test_rebind_to_a_shorter_clip),
