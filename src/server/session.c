@@ -143,8 +143,15 @@ void session_init(session *ss, store *clips, int json_precision, const session_i
     ss->io = *io;
 }
 
+void session_set_grid(session *ss, grid_cache *grids)
+{
+    ss->grids = grids;
+}
+
 static void end_subscription(session *ss)
 {
+    grid_release(ss->grid);
+    ss->grid = NULL;
     vmc_stop(ss); /* a mirror belongs to its subscription */
     ss->io.schedule(ss->io.cls, -1.0);
     if (ss->subscribed)
@@ -157,9 +164,10 @@ static void end_subscription(session *ss)
 void session_fini(session *ss)
 {
     end_subscription(ss);
-    free(ss->out);
-    ss->out = NULL;
-    ss->out_capacity = 0;
+    for (int i = 0; i < 2; i++) {
+        grid_frame_release(ss->own[i]);
+        ss->own[i] = NULL;
+    }
 }
 
 static void ik_off(session *ss)
@@ -214,74 +222,88 @@ static bool follow_clip(session *ss, double now)
  * frames
  * ====================================================================== */
 
-/* Encode with `write` into ss->out, growing it once when short. */
-static size_t encode(session *ss, size_t (*write)(session *, const void *, char *, size_t),
-                     const void *arg)
+/* One of the session's own frames with room for `need` bytes that no
+ * connection holds (at most one of the two waits to be written), or NULL. */
+static grid_frame *own_frame(session *ss, size_t need)
 {
-    size_t need = write(ss, arg, ss->out, ss->out_capacity);
-    if (need > ss->out_capacity) {
-        char *grown = realloc(ss->out, need + 1024);
-        if (grown == NULL)
-            return 0;
-        ss->out = grown;
-        ss->out_capacity = need + 1024;
-        need = write(ss, arg, ss->out, ss->out_capacity);
+    for (int i = 0; i < 2; i++) {
+        grid_frame *f = ss->own[i];
+        if (f && f->references > 1)
+            continue; /* waiting in the connection */
+        if (f == NULL || f->capacity < need) {
+            grid_frame_release(f);
+            ss->own[i] = f = grid_frame_new(need + 1024);
+        }
+        return f;
     }
-    return need <= ss->out_capacity ? need : 0;
+    return NULL;
 }
 
-typedef struct {
-    const player_frame *frame;
-    wire_stream_head head;
-    wire_pose pose;
-    bool cached;      /* the entry's cached FRAME text serves */
-} frame_job;
-
-static size_t write_json(session *ss, const void *arg, char *buf, size_t capacity)
+/* The grid this subscription shares (on its entry, grid step, loop, live
+ * and format), acquired again when one of them changed; NULL: none. */
+static grid *shared_grid(session *ss)
 {
-    const frame_job *job = arg;
-    if (job->cached) {
-        size_t length;
-        const char *text = store_frame_json(ss->bound.entry, job->frame->frame, &length);
-        return text ? wire_stream_json(&job->head, text, length, NULL, ss->json_precision, buf,
-                                       capacity)
-                    : 0;
-    }
-    return wire_stream_json(&job->head, NULL, 0, &job->pose, ss->json_precision, buf, capacity);
+    if (ss->grids == NULL)
+        return NULL;
+    grid_key key = {ss->bound.entry, ss->play.grid_s, ss->play.loop, ss->play.live,
+                    ss->binary ? ss->binary_version : 0};
+    if (ss->grid && grid_is(ss->grid, &key))
+        return ss->grid;
+    grid_release(ss->grid);
+    ss->grid = grid_acquire(ss->grids, &key);
+    return ss->grid;
 }
 
-static size_t write_binary(session *ss, const void *arg, char *buf, size_t capacity)
+/* Encode the frame into one of the session's own frames and send it. */
+static void send_own(session *ss, const wire_stream_head *head, const wire_pose *pose)
 {
-    const frame_job *job = arg;
-    return wire_bvhs(ss->binary_version, &job->head, &job->pose, (unsigned char *)buf, capacity);
+    size_t need = ss->binary ? wire_bvhs(ss->binary_version, head, pose, NULL, 0)
+                             : wire_stream_json(head, NULL, 0, pose, ss->json_precision, NULL, 0);
+    grid_frame *out = need ? own_frame(ss, need) : NULL;
+    if (out == NULL)
+        return;
+    size_t length = ss->binary ? wire_bvhs(ss->binary_version, head, pose, out->bytes,
+                                           out->capacity)
+                               : wire_stream_json(head, NULL, 0, pose, ss->json_precision,
+                                                  (char *)out->bytes, out->capacity);
+    if (length == 0 || length > out->capacity)
+        return;
+    out->length = length;
+    out->binary = ss->binary;
+    ss->io.send_frame(ss->io.cls, out);
 }
 
-/* Build and send the frame of the player's `frame` on the bound clip (and
- * its VMC bundle when mirroring). */
+/* Send the frame of the player's `frame` on the bound clip: the grid's
+ * shared message without IK, else one encoded for this session; and its
+ * VMC bundle when mirroring. */
 static void emit(session *ss, const player_frame *frame, double now, bool from_timer)
 {
+    bool with_ik = ss->ik_on && ss->bound.plan != NULL;
+    grid *shared = with_ik ? NULL : shared_grid(ss);
+    grid_frame *cached = shared ? grid_frame_at(shared, frame) : NULL;
+    if (cached) {
+        ss->io.send_frame(ss->io.cls, cached);
+        if (ss->vmc_sink == NULL)
+            return;
+    }
     const bvh_clip *clip = ss->bound.entry->clip;
     const double *positions, *orientations;
     ik_result ik = {0};
-    bool with_ik = ss->ik_on && ss->bound.plan != NULL;
     bvhd_error err = {0};
     if (binding_pose(&ss->bound, frame, &positions, &orientations, &ik, &err)) {
         send_core_error(ss, "ik is off: ", &err);
         ik_off(ss);
         with_ik = false;
     }
-    frame_job job = {
-        .frame = frame,
-        .head = {.clip_id = ss->clip_id, .t = frame->t, .live = frame->live, .ik = with_ik,
-                 .ik_reached = ik.reached, .ik_error = ik.error, .ik_iterations = ik.iterations},
-        .pose = {.clip = clip, .frame = frame->frame, .time_s = frame->t,
-                 .positions = positions, .orientations = orientations},
-        .cached = frame->exact && !with_ik,
-    };
     vmc_emit(ss, positions, orientations, now, from_timer);
-    size_t length = encode(ss, ss->binary ? write_binary : write_json, &job);
-    if (length)
-        ss->io.send_frame(ss->io.cls, ss->out, length, ss->binary);
+    if (cached)
+        return;
+    wire_stream_head head = {.clip_id = ss->clip_id, .t = frame->t, .live = frame->live,
+                             .ik = with_ik, .ik_reached = ik.reached, .ik_error = ik.error,
+                             .ik_iterations = ik.iterations};
+    wire_pose pose = {.clip = clip, .frame = frame->frame, .time_s = frame->t,
+                      .positions = positions, .orientations = orientations};
+    send_own(ss, &head, &pose);
 }
 
 /* While paused, show the pose of the state now (after seek, ik, ik_clear). */

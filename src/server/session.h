@@ -3,7 +3,8 @@
  * A session is the state of one WebSocket connection: its subscription (a
  * player and a binding), its IK goal, and the format of its frames. It
  * reads client messages (decoded by api/request.c) through a table of
- * message handlers, builds frames (wire.c) when its timer fires, and
+ * message handlers, builds frames (wire.c) when its timer fires, or takes
+ * them from the grid it shares with other sessions (grid.h), and
  * talks to the connection only through the session_io callbacks, so
  * tests/api/test_session.c drives it with a fake clock and fake output.
  * stream.c (libwebsockets) supplies the real ones.
@@ -22,6 +23,7 @@
 #include "core/player.h"
 #include "core/vmc_pose.h"
 #include "server/binding.h"
+#include "server/grid.h"
 #include "server/store.h"
 
 /* What a session asks of its connection. `cls` is session_io.cls. */
@@ -31,8 +33,11 @@ typedef struct {
      * dropped. `after_frame`: send it only once the waiting frame (if any)
      * has been written ("end" follows the last frame on the wire). */
     void (*send_control)(void *cls, const char *text, size_t length, bool after_frame);
-    /* Make `bytes` the one waiting frame (copied), replacing a waiting one. */
-    void (*send_frame)(void *cls, const void *bytes, size_t length, bool binary);
+    /* Make `frame` the one waiting frame, replacing a waiting one: the
+     * connection takes a reference (grid_frame_retain) and lets it go once
+     * written or replaced. The frame may be shared with other connections
+     * (a grid's) and must not be changed. */
+    void (*send_frame)(void *cls, grid_frame *frame);
     /* Call session_on_timer() in `delay_s` seconds (>= 0), replacing any
      * earlier request; a negative delay cancels. */
     void (*schedule)(void *cls, double delay_s);
@@ -78,8 +83,9 @@ typedef struct {
     bool ik_on;                 /* `goal` applies (bound.plan is its resolution) */
     ik_goal goal;
 
-    char *out;                  /* the frame being encoded */
-    size_t out_capacity;
+    grid_cache *grids;          /* shared frames (session_set_grid); NULL: none */
+    grid *grid;                 /* the grid of the subscription, when shared */
+    grid_frame *own[2];         /* this session's frames (IK): one may wait unwritten */
 
     session_vmc vmc;            /* the operator's settings (session_set_vmc) */
     void *vmc_sink;             /* the mirror's destination; NULL: not mirroring */
@@ -97,6 +103,11 @@ void session_init(session *ss, store *clips, int json_precision, const session_i
  * its ops. Without this call every vmc message is refused. The targets
  * must outlive the session. */
 void session_set_vmc(session *ss, const session_vmc *vmc);
+
+/* Share the frames of subscriptions without IK with every session of the
+ * same grid through `grids` (which must outlive the session). Without this
+ * call every session encodes its own frames. */
+void session_set_grid(session *ss, grid_cache *grids);
 
 /* End the subscription and free everything the session holds. */
 void session_fini(session *ss);

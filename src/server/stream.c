@@ -4,9 +4,12 @@
  * The only file that includes libwebsockets.h. The protocol itself (what
  * a message does, which frame is due, what it carries) is session.c; this
  * file gives each connection a session and carries its bytes: one waiting
- * frame, a ring of control messages written before it, and a timer.
- * Everything except stream_client_metrics() and stream_stop() runs on the
- * service thread.
+ * frame (often a grid's, shared: grid.h), a ring of control messages
+ * written before it, and its place in the schedule: one libwebsockets timer
+ * serves every connection from a heap ordered by due time, and a frame due
+ * in a batch is written at once when nothing waits before it (no round trip
+ * through poll). Everything except stream_client_metrics() and
+ * stream_stop() runs on the service thread.
  */
 #include "server/stream.h"
 
@@ -20,51 +23,46 @@
 #include <time.h>
 #include <unistd.h>
 
+#include "server/clients.h"
+#include "server/grid.h"
 #include "server/listen.h"
+#include "server/schedule.h"
 #include "server/session.h"
 #include "server/vmc.h"
 
-enum { MAX_SESSIONS_LISTED = 100000 };
+/* frames due this soon are sent in the batch being run (early, never late) */
+static const double BATCH_EARLY_S = 0.002;
+/* bytes of encoded frames the grids keep */
+static const size_t GRID_CACHE_BYTES = 64u << 20;
 
-static double monotonic_s(void)
+_Static_assert(LWS_PRE <= GRID_HEADROOM, "grid frames keep room for the WebSocket header");
+
+static double clock_s(clockid_t id)
 {
     struct timespec ts;
-    clock_gettime(CLOCK_MONOTONIC, &ts);
+    clock_gettime(id, &ts);
     return ts.tv_sec + ts.tv_nsec * 1e-9;
 }
-
-static double realtime_s(void)
-{
-    struct timespec ts;
-    clock_gettime(CLOCK_REALTIME, &ts);
-    return ts.tv_sec + ts.tv_nsec * 1e-9;
-}
+#define monotonic_s() clock_s(CLOCK_MONOTONIC)
+#define realtime_s() clock_s(CLOCK_REALTIME)
 
 /* ======================================================================
  * connections
  * ====================================================================== */
 
-typedef struct {
-    unsigned char *data; /* LWS_PRE bytes of headroom, then the message */
-    size_t length;
-    bool binary;
-} message;
-
 typedef struct connection {
     struct lws *wsi;
     struct stream *owner;
-    unsigned long id;
-    lws_sorted_usec_list_t timer;
+    clients_entry counters;       /* id, frames sent and dropped (/metrics) */
+    schedule_item due;            /* monotonic s (schedule.h) */
     session protocol;
 
-    message pending;              /* the one frame waiting to be written */
-    size_t pending_capacity;
-    bool has_pending;
-    message *control;             /* ring of control messages, control_capacity slots */
+    /* messages, each with LWS_PRE headroom (grid.h), each a reference */
+    grid_frame *pending;          /* the one frame waiting to be written */
+    grid_frame **control;         /* ring of control messages, control_capacity slots */
     int control_head, control_count, control_capacity;
-    message after_frame;          /* sent once the waiting frame is written ("end") */
+    grid_frame *after_frame;      /* sent once the waiting frame is written ("end") */
     bool not_reading;             /* the control ring overflowed: close */
-    atomic_ulong frames_sent, frames_dropped;
 
     char *rx;                     /* a message arriving in fragments */
     size_t rx_length;
@@ -81,18 +79,23 @@ struct stream {
     atomic_bool stopping;
     int port;
     unsigned long next_id;
-    pthread_mutex_t sessions_lock; /* guards the list below (read by /metrics) */
-    connection **sessions;
-    size_t session_count, session_capacity;
+    clients clients;               /* read by /metrics */
     lws_retry_bo_t retry;
+    grid_cache *grids;
+    schedule due;                  /* the connections' next frames */
+    lws_sorted_usec_list_t tick;   /* fires when the first is due */
+    bool in_batch;                 /* running due connections: frames go out at once */
+    double batch_now;
 };
 
-static message message_new(const void *payload, size_t length, bool binary)
+static grid_frame *text_new(const char *text, size_t length)
 {
-    message m = {malloc(LWS_PRE + length + 1), length, binary};
-    if (m.data)
-        memcpy(m.data + LWS_PRE, payload, length);
-    return m;
+    grid_frame *f = grid_frame_new(length);
+    if (f) {
+        memcpy(f->bytes, text, length);
+        f->length = length;
+    }
+    return f;
 }
 
 /* ---- the session's io: what session.c asks of the connection ---------- */
@@ -100,10 +103,10 @@ static message message_new(const void *payload, size_t length, bool binary)
 /* Append a message to the control ring; a ring that is full means a client
  * that does not read its replies: the connection is closed (control
  * messages are never dropped while it stays open). */
-static void push_control(connection *c, message m)
+static void push_control(connection *c, grid_frame *m)
 {
-    if (c->control_count == c->control_capacity || m.data == NULL) {
-        free(m.data);
+    if (c->control_count == c->control_capacity || m == NULL) {
+        grid_frame_release(m);
         c->not_reading = true;
     } else {
         c->control[(c->control_head + c->control_count) % c->control_capacity] = m;
@@ -115,27 +118,28 @@ static void push_control(connection *c, message m)
 /* What waited for the waiting frame goes into the ring now. */
 static void release_after_frame(connection *c)
 {
-    if (c->after_frame.data) {
+    if (c->after_frame) {
         push_control(c, c->after_frame);
-        c->after_frame.data = NULL;
+        c->after_frame = NULL;
     }
 }
 
 static void io_send_control(void *cls, const char *text, size_t length, bool after_frame)
 {
     connection *c = cls;
-    if (after_frame && c->has_pending && c->after_frame.data == NULL)
-        c->after_frame = message_new(text, length, false);
+    if (after_frame && c->pending && c->after_frame == NULL)
+        c->after_frame = text_new(text, length);
     else
-        push_control(c, message_new(text, length, false));
+        push_control(c, text_new(text, length));
 }
 
 static void drop_pending(connection *c)
 {
-    if (c->has_pending) {
-        atomic_fetch_add_explicit(&c->frames_dropped, 1, memory_order_relaxed);
+    if (c->pending) {
+        atomic_fetch_add_explicit(&c->counters.frames_dropped, 1, memory_order_relaxed);
         atomic_fetch_add_explicit(&c->owner->stats->ws_frames_dropped, 1, memory_order_relaxed);
-        c->has_pending = false;
+        grid_frame_release(c->pending);
+        c->pending = NULL;
     }
 }
 
@@ -146,79 +150,94 @@ static void io_ended(void *cls)
     release_after_frame(c);
 }
 
-static void io_send_frame(void *cls, const void *bytes, size_t length, bool binary)
+static void count_sent(connection *c)
+{
+    atomic_fetch_add_explicit(&c->counters.frames_sent, 1, memory_order_relaxed);
+    atomic_fetch_add_explicit(&c->owner->stats->ws_frames_sent, 1, memory_order_relaxed);
+}
+
+static void io_send_frame(void *cls, grid_frame *frame)
 {
     connection *c = cls;
-    if (c->pending_capacity < LWS_PRE + length + 1) {
-        size_t capacity = LWS_PRE + length + 1 + 1024;
-        unsigned char *grown = realloc(c->pending.data, capacity);
-        if (grown == NULL)
-            return;
-        c->pending.data = grown;
-        c->pending_capacity = capacity;
-    }
     /* a newer frame replaces the waiting one, which counts as dropped; what
      * waited for it ("end") goes first */
     drop_pending(c);
     release_after_frame(c);
-    memcpy(c->pending.data + LWS_PRE, bytes, length);
-    c->pending.length = length;
-    c->pending.binary = binary;
-    c->has_pending = true;
+    if (c->owner->in_batch && c->control_count == 0 && !c->not_reading &&
+        !lws_partial_buffered(c->wsi)) {
+        /* nothing waits before it: write now (libwebsockets keeps what the
+         * socket does not take, and then this branch waits for it) */
+        count_sent(c); /* before the write: the client may read it before we return */
+        int n = lws_write(c->wsi, frame->bytes, frame->length,
+                          frame->binary ? LWS_WRITE_BINARY : LWS_WRITE_TEXT);
+        if (n < (int)frame->length) {
+            c->not_reading = true; /* closed in the next WRITEABLE */
+            lws_callback_on_writable(c->wsi);
+        }
+        return;
+    }
+    grid_frame_retain(frame);
+    c->pending = frame;
     lws_callback_on_writable(c->wsi);
 }
 
-static void on_timer(lws_sorted_usec_list_t *timer)
+/* ---- the schedule: one timer for the connection due first -------------- */
+
+static void on_tick(lws_sorted_usec_list_t *timer);
+
+/* Arm the one timer for the connection due first. */
+static void arm(stream *st)
 {
-    connection *c = lws_container_of(timer, connection, timer);
-    session_on_timer(&c->protocol, monotonic_s(), realtime_s());
+    schedule_item *first = schedule_first(&st->due);
+    if (first == NULL)
+        return;
+    double delay = first->due - monotonic_s();
+    lws_sul_schedule(st->context, 0, &st->tick, on_tick,
+                     delay > 0 ? (lws_usec_t)(delay * 1e6) : 0);
+}
+
+/* Run every connection due within BATCH_EARLY_S, then arm for the next. */
+static void on_tick(lws_sorted_usec_list_t *timer)
+{
+    stream *st = lws_container_of(timer, stream, tick);
+    double now = monotonic_s(), realtime = realtime_s();
+    st->in_batch = true;
+    st->batch_now = now;
+    /* each connection at most twice (a schedule catching up is due again at once) */
+    schedule_item *first;
+    for (size_t runs = 2 * st->due.count + 2; runs > 0 && (first = schedule_first(&st->due)) &&
+                                              first->due <= now + BATCH_EARLY_S; runs--) {
+        connection *c = lws_container_of(first, connection, due);
+        schedule_remove(&st->due, first);
+        session_on_timer(&c->protocol, now, realtime);
+    }
+    st->in_batch = false;
+    arm(st);
 }
 
 static void io_schedule(void *cls, double delay_s)
 {
     connection *c = cls;
+    stream *st = c->owner;
     if (delay_s < 0) {
-        lws_sul_cancel(&c->timer);
+        schedule_remove(&st->due, &c->due);
         return;
     }
-    lws_sul_schedule(c->owner->context, 0, &c->timer, on_timer, (lws_usec_t)(delay_s * 1e6));
+    double due = (st->in_batch ? st->batch_now : monotonic_s()) + delay_s;
+    if (!schedule_put(&st->due, &c->due, due)) {
+        c->not_reading = true; /* out of memory: close it */
+        lws_callback_on_writable(c->wsi);
+    } else if (!st->in_batch && schedule_first(&st->due) == &c->due) {
+        arm(st);
+    }
 }
 
 static void io_dropped(void *cls, long long count)
 {
     connection *c = cls;
-    atomic_fetch_add_explicit(&c->frames_dropped, (unsigned long)count, memory_order_relaxed);
+    atomic_fetch_add_explicit(&c->counters.frames_dropped, (unsigned long)count, memory_order_relaxed);
     atomic_fetch_add_explicit(&c->owner->stats->ws_frames_dropped, (unsigned long)count,
                               memory_order_relaxed);
-}
-
-/* ---- the registry read by /metrics ------------------------------------ */
-
-static void register_connection(stream *st, connection *c)
-{
-    pthread_mutex_lock(&st->sessions_lock);
-    if (st->session_count == st->session_capacity) {
-        size_t capacity = st->session_capacity ? st->session_capacity * 2 : 64;
-        connection **grown = realloc(st->sessions, capacity * sizeof *grown);
-        if (grown) {
-            st->sessions = grown;
-            st->session_capacity = capacity;
-        }
-    }
-    if (st->session_count < st->session_capacity)
-        st->sessions[st->session_count++] = c;
-    pthread_mutex_unlock(&st->sessions_lock);
-}
-
-static void unregister_connection(stream *st, connection *c)
-{
-    pthread_mutex_lock(&st->sessions_lock);
-    for (size_t i = 0; i < st->session_count; i++)
-        if (st->sessions[i] == c) {
-            st->sessions[i] = st->sessions[--st->session_count];
-            break;
-        }
-    pthread_mutex_unlock(&st->sessions_lock);
 }
 
 /* ======================================================================
@@ -236,18 +255,20 @@ static int on_established(struct lws *wsi, stream *st, connection *c)
     memset(c, 0, sizeof *c);
     c->wsi = wsi;
     c->owner = st;
-    c->id = ++st->next_id;
+    c->counters.id = ++st->next_id;
     c->rate_window = monotonic_s();
+    c->due = (schedule_item)SCHEDULE_ITEM_INIT;
     /* room for a second's worth of replies at the message rate limit:
      * only a client that sends and never reads fills it */
     c->control_capacity = st->cfg->ws_max_messages_per_s + 16;
     c->control = calloc((size_t)c->control_capacity, sizeof *c->control);
     session_io io = {c, io_send_control, io_send_frame, io_schedule, io_dropped, io_ended};
     session_init(&c->protocol, st->clips, st->cfg->json_precision, &io);
+    session_set_grid(&c->protocol, st->grids);
     session_vmc vmc = {&vmc_session_ops, st->cfg->vmc_targets, st->cfg->vmc_target_count};
     session_set_vmc(&c->protocol, &vmc);
     long clients = atomic_fetch_add(&st->stats->ws_clients, 1) + 1;
-    register_connection(st, c);
+    clients_add(&st->clients, &c->counters);
     if (c->control == NULL)
         return close_with(wsi, LWS_CLOSE_STATUS_UNEXPECTED_CONDITION, "out of memory");
     if (clients > st->cfg->ws_max_clients)
@@ -287,38 +308,32 @@ static int on_receive(struct lws *wsi, stream *st, connection *c, const void *in
 
 /* Write one message: control messages first, then the waiting frame, then
  * what waits for the frame. */
-static int on_writeable(struct lws *wsi, stream *st, connection *c)
+static int on_writeable(struct lws *wsi, connection *c)
 {
     if (c->not_reading)
         return close_with(wsi, LWS_CLOSE_STATUS_POLICY_VIOLATION, "not reading replies");
-    message *m = NULL;
-    enum { CONTROL, FRAME, AFTER } kind = CONTROL;
-    if (c->control_count)
-        m = &c->control[c->control_head];
-    else if (c->has_pending)
-        m = &c->pending, kind = FRAME;
-    else if (c->after_frame.data)
-        m = &c->after_frame, kind = AFTER;
+    if (lws_partial_buffered(wsi)) { /* what libwebsockets holds goes first */
+        lws_callback_on_writable(wsi);
+        return 0;
+    }
+    grid_frame **slot = c->control_count ? &c->control[c->control_head]
+                        : c->pending     ? &c->pending
+                                         : &c->after_frame;
+    grid_frame *m = *slot;
     if (m == NULL)
         return 0;
-    if (kind == FRAME) { /* counted before the write: the client may read it before we return */
-        atomic_fetch_add_explicit(&c->frames_sent, 1, memory_order_relaxed);
-        atomic_fetch_add_explicit(&st->stats->ws_frames_sent, 1, memory_order_relaxed);
-    }
-    int n = lws_write(wsi, m->data + LWS_PRE, m->length, m->binary ? LWS_WRITE_BINARY : LWS_WRITE_TEXT);
-    if (n < (int)m->length)
+    if (slot == &c->pending)
+        count_sent(c); /* before the write: the client may read it before we return */
+    if (lws_write(wsi, m->bytes, m->length, m->binary ? LWS_WRITE_BINARY : LWS_WRITE_TEXT) <
+        (int)m->length)
         return -1;
-    if (kind == CONTROL) {
-        free(m->data);
+    grid_frame_release(m);
+    *slot = NULL;
+    if (c->control_count && slot == &c->control[c->control_head]) {
         c->control_head = (c->control_head + 1) % c->control_capacity;
         c->control_count--;
-    } else if (kind == FRAME) {
-        c->has_pending = false;
-    } else {
-        free(c->after_frame.data);
-        c->after_frame.data = NULL;
     }
-    if (c->control_count || c->has_pending || c->after_frame.data)
+    if (c->control_count || c->pending || c->after_frame)
         lws_callback_on_writable(wsi);
     return 0;
 }
@@ -327,17 +342,18 @@ static void on_closed(stream *st, connection *c)
 {
     if (c->owner == NULL)
         return;
-    unregister_connection(st, c);
+    clients_remove(&st->clients, &c->counters);
     atomic_fetch_sub(&st->stats->ws_clients, 1);
     session_fini(&c->protocol);
+    schedule_remove(&st->due, &c->due);
     while (c->control_count) {
-        free(c->control[c->control_head].data);
+        grid_frame_release(c->control[c->control_head]);
         c->control_head = (c->control_head + 1) % c->control_capacity;
         c->control_count--;
     }
     free(c->control);
-    free(c->pending.data);
-    free(c->after_frame.data);
+    grid_frame_release(c->pending);
+    grid_frame_release(c->after_frame);
     free(c->rx);
     c->owner = NULL;
 }
@@ -360,7 +376,7 @@ static int on_event(struct lws *wsi, enum lws_callback_reasons reason, void *use
     case LWS_CALLBACK_RECEIVE:
         return on_receive(wsi, st, c, in, len);
     case LWS_CALLBACK_SERVER_WRITEABLE:
-        return on_writeable(wsi, st, c);
+        return on_writeable(wsi, c);
     case LWS_CALLBACK_CLOSED:
         on_closed(st, c);
         return 0;
@@ -399,19 +415,20 @@ int stream_start(const config *cfg, store *clips, metrics *stats, stream **strea
 {
     *stream_out = NULL;
     stream *st = calloc(1, sizeof *st);
-    if (st == NULL)
+    grid_cache *grids = grid_cache_new(GRID_CACHE_BYTES, cfg->json_precision);
+    int rc = 0, probe = -1;
+    if (st == NULL || grids == NULL) {
+        free(st);
+        grid_cache_free(grids);
         return bvhd_error_set(err, BVHD_E_NOMEM, 0, 0, "out of memory");
-    st->cfg = cfg;
-    st->clips = clips;
-    st->stats = stats;
-    pthread_mutex_init(&st->sessions_lock, NULL);
+    }
+    *st = (stream){.cfg = cfg, .clips = clips, .stats = stats, .grids = grids};
+    clients_init(&st->clients);
     lws_set_log_level(LLL_ERR, log_library);
     /* libwebsockets would only log a busy port: find out first, and say so */
-    int probe = listen_socket(cfg->bind, cfg->ws_port, NULL, err);
-    if (probe < 0) {
-        pthread_mutex_destroy(&st->sessions_lock);
-        free(st);
-        return probe;
+    if ((probe = listen_socket(cfg->bind, cfg->ws_port, NULL, err)) < 0) {
+        rc = probe;
+        goto fail;
     }
     close(probe);
     int idle = cfg->ws_idle_timeout_s;
@@ -420,35 +437,37 @@ int stream_start(const config *cfg, store *clips, metrics *stats, stream **strea
     struct lws_context_creation_info info;
     memset(&info, 0, sizeof info);
     info.port = cfg->ws_port;
-    info.iface = strcmp(cfg->bind, "localhost") == 0 ? "127.0.0.1" : cfg->bind;
+    /* an IPv4 bind address is only honoured with IPv6 off */
+    const char *bind_address = strcmp(cfg->bind, "localhost") == 0 ? "127.0.0.1" : cfg->bind;
+    info.iface = bind_address;
     info.protocols = protocols;
     info.user = st;
     info.options = LWS_SERVER_OPTION_VALIDATE_UTF8;
-    /* an IPv4 bind address is only honoured with IPv6 off */
-    const char *bind_address = strcmp(cfg->bind, "localhost") == 0 ? "127.0.0.1" : cfg->bind;
     if (strchr(bind_address, ':') == NULL)
         info.options |= LWS_SERVER_OPTION_DISABLE_IPV6;
     info.retry_and_idle_policy = &st->retry;
     info.ka_time = 0;
     info.max_http_header_pool = 64;
     info.fd_limit_per_thread = (unsigned int)cfg->ws_max_clients + 64;
-    st->context = lws_create_context(&info);
-    if (st->context == NULL) {
-        pthread_mutex_destroy(&st->sessions_lock);
-        free(st);
-        return bvhd_error_set(err, BVHD_E_IO, 0, 0, "cannot listen for WebSocket on %s port %d",
-                              cfg->bind, cfg->ws_port);
+    if ((st->context = lws_create_context(&info)) == NULL) {
+        rc = bvhd_error_set(err, BVHD_E_IO, 0, 0, "cannot listen for WebSocket on %s port %d",
+                            cfg->bind, cfg->ws_port);
+        goto fail;
     }
     struct lws_vhost *vhost = lws_get_vhost_by_name(st->context, "default");
     st->port = vhost ? lws_get_vhost_listen_port(vhost) : cfg->ws_port;
     if (pthread_create(&st->thread, NULL, service, st)) {
         lws_context_destroy(st->context);
-        pthread_mutex_destroy(&st->sessions_lock);
-        free(st);
-        return bvhd_error_set(err, BVHD_E_INTERNAL, 0, 0, "cannot start the stream thread");
+        rc = bvhd_error_set(err, BVHD_E_INTERNAL, 0, 0, "cannot start the stream thread");
+        goto fail;
     }
     *stream_out = st;
     return 0;
+fail:
+    clients_fini(&st->clients);
+    grid_cache_free(st->grids);
+    free(st);
+    return rc;
 }
 
 int stream_port(const stream *s)
@@ -464,24 +483,13 @@ void stream_stop(stream *st)
     lws_cancel_service(st->context);
     pthread_join(st->thread, NULL);
     lws_context_destroy(st->context); /* closes every connection (LWS_CALLBACK_CLOSED) */
-    pthread_mutex_destroy(&st->sessions_lock);
-    free(st->sessions);
+    clients_fini(&st->clients);
+    grid_cache_free(st->grids);
+    schedule_fini(&st->due);
     free(st);
 }
 
 char *stream_client_metrics(void *arg)
 {
-    stream *st = arg;
-    pthread_mutex_lock(&st->sessions_lock);
-    size_t count = st->session_count < MAX_SESSIONS_LISTED ? st->session_count : MAX_SESSIONS_LISTED;
-    metrics_client *clients = malloc((count + 1) * sizeof *clients);
-    for (size_t i = 0; clients && i < count; i++)
-        clients[i] = (metrics_client){
-            st->sessions[i]->id,
-            atomic_load_explicit(&st->sessions[i]->frames_sent, memory_order_relaxed),
-            atomic_load_explicit(&st->sessions[i]->frames_dropped, memory_order_relaxed)};
-    pthread_mutex_unlock(&st->sessions_lock);
-    char *text = clients ? metrics_render_clients(clients, count) : NULL;
-    free(clients);
-    return text;
+    return clients_render(&((stream *)arg)->clients);
 }

@@ -47,15 +47,15 @@ static void rec_control(void *cls, const char *text, size_t length, bool after_f
     r->controls[r->control_count++] = m;
 }
 
-static void rec_frame(void *cls, const void *bytes, size_t length, bool binary)
+static void rec_frame(void *cls, grid_frame *frame)
 {
     recorder *r = cls;
     free(r->frame);
-    r->frame = malloc(length + 1);
-    memcpy(r->frame, bytes, length);
-    r->frame[length] = '\0';
-    r->frame_length = length;
-    r->frame_binary = binary;
+    r->frame = malloc(frame->length + 1);
+    memcpy(r->frame, frame->bytes, frame->length);
+    r->frame[frame->length] = '\0';
+    r->frame_length = frame->length;
+    r->frame_binary = frame->binary;
     r->frames++;
 }
 
