@@ -1528,3 +1528,105 @@ describe('stream regressions: state derived from a clip, IK parity, seek acks', 
     await stopCleanly(server);
   });
 });
+
+describe('stream frame grid: shared frames on k / fps of clip time', () => {
+  let server;
+  const auth = { Authorization: `Bearer ${TOKEN}` };
+  const strip = ({ at, ...frame }) => frame; // eslint-disable-line no-unused-vars
+
+  before(async () => {
+    server = await startDaemon({ env: { BVHD_ADMIN_TOKEN: TOKEN } });
+  });
+  after(async () => {
+    closeAllClients();
+    await stopAll();
+    removeTempDirs();
+  });
+
+  test('two subscribers at the same fps get identical frames at identical grid times', async () => {
+    const a = await StreamClient.open(server.wsPort);
+    await a.subscribe({ clip: 'walk', fps: 60 });
+    await sleep(137); // b starts off a's phase, and at a clip time off the grid
+    const b = await StreamClient.open(server.wsPort);
+    await b.subscribe({ clip: 'walk', fps: 60, from: 0.3 + 0.4 / 60 });
+    const ba = await StreamClient.open(server.wsPort);
+    await ba.subscribe({ clip: 'walk', fps: 60, format: 'binary' });
+    const bb = await StreamClient.open(server.wsPort);
+    await bb.subscribe({ clip: 'walk', fps: 60, format: 'binary', from: 0.3 });
+    await sleep(1500);
+    for (const c of [a, b, ba, bb]) c.close();
+    const byT = (client) => new Map(client.messages.filter(isFrame).map((f) => [f.t, f]));
+    const [fa, fb] = [byT(a), byT(b)];
+    assert.ok(Math.abs(b.messages.find(isFrame).t - 18 / 60) < 1e-6, 'from 0.3 + 0.4/60 snaps to 18/60');
+    let common = 0;
+    for (const [t, frame] of fa) {
+      assert.ok(Math.abs(t * 60 - Math.round(t * 60)) < 1e-4, `t ${t} is on the 1/60 grid`);
+      if (!fb.has(t)) continue;
+      common++;
+      assert.deepEqual(strip(fb.get(t)), strip(frame), `frames at t ${t}`);
+    }
+    assert.ok(common >= 30, `${common} grid times seen by both`);
+    const binaryByT = (client) => new Map(client.messages.filter(isFrame).map((f) => [f.binary.readDoubleLE(16), f.binary]));
+    const [xa, xb] = [binaryByT(ba), binaryByT(bb)];
+    let commonBinary = 0;
+    for (const [t, bytes] of xa) {
+      if (!xb.has(t)) continue;
+      commonBinary++;
+      assert.ok(bytes.equals(xb.get(t)), `binary frames at t ${t}`);
+    }
+    assert.ok(commonBinary >= 30, `${commonBinary} binary grid times seen by both`);
+  });
+
+  test('seek snaps to the nearest grid point, and the paused frame shows it', async () => {
+    const client = await StreamClient.open(server.wsPort);
+    await client.subscribe({ clip: 'walk', fps: 60 });
+    await client.request({ type: 'pause' });
+    for (const [t, snapped] of [[1.004, 1], [1.0091, 61 / 60], [2.5 + 0.49 / 60, 2.5], [-0.004, 0]]) {
+      const ack = await client.request({ type: 'seek', t });
+      assert.ok(Math.abs(ack.t - snapped) < 1e-6, `seek ${t} at 60 fps acks ${ack.t}, want ${snapped}`);
+      const shown = await client.next(isFrame, { from: client.messages.indexOf(ack) + 1 });
+      assert.ok(Math.abs(shown.t - snapped) < 1e-6, `seek ${t} shows ${shown.t}`);
+    }
+    // speed 2 at 60 fps: the grid is 1/30 s
+    await client.request({ type: 'speed', value: 2 });
+    const ack = await client.request({ type: 'seek', t: 1.02 });
+    assert.ok(Math.abs(ack.t - 31 / 30) < 1e-6, `seek 1.02 at speed 2 acks ${ack.t}, want 31/30`);
+    client.close();
+  });
+
+  test('a replaced clip switches every subscriber of its grid to the new entry', async () => {
+    const walkText = readFileSync(path.join(projectRoot, 'clips', 'walk.bvh'));
+    let response = await fetchWithTimeout(`${server.base}/clips/shared`, { method: 'PUT', body: walkText, headers: auth });
+    assert.equal(response.status, 201);
+    const clients = [];
+    for (let i = 0; i < 2; i++) {
+      const c = await StreamClient.open(server.wsPort);
+      await c.subscribe({ clip: 'shared', fps: 20 });
+      clients.push(c);
+    }
+    await sleep(300);
+    const marks = clients.map((c) => c.messages.length);
+    response = await fetchWithTimeout(`${server.base}/clips/shared`, { method: 'PUT', body: tinyText, headers: auth });
+    assert.equal(response.status, 201);
+    await sleep(600);
+    for (const c of clients) c.close();
+    const news = clients.map((c, i) => {
+      const frames = c.framesSince(marks[i]);
+      const first = frames.findIndex((f) => f.positions.length !== WALK.joints);
+      assert.ok(first >= 0, 'the new skeleton arrives');
+      const after = frames.slice(first);
+      assert.ok(after.every((f) => f.positions.length === after[0].positions.length), 'no old frame after the first new one');
+      return new Map(after.map((f) => [f.t, f]));
+    });
+    let common = 0;
+    for (const [t, frame] of news[0]) {
+      if (!news[1].has(t)) continue;
+      common++;
+      assert.deepEqual(strip(news[1].get(t)), strip(frame));
+    }
+    assert.ok(common >= 5, `${common} new frames seen by both`);
+    const tiny = await getJson(server, '/clips/shared/frames/1');
+    const shown = [...news[0].values()].find((f) => f.frame === 1 && Math.abs(f.time - tiny.time) < 1e-9);
+    if (shown) assert.deepEqual(shown.positions, tiny.positions);
+  });
+});
