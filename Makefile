@@ -124,6 +124,11 @@ $(BUILD)/bench/bench_ik: bench/bench_ik.c $(call rel_objs,$(CORE_SRC))
 	@mkdir -p $(dir $@)
 	$(CC) $(WARN) $(OPT) -Isrc $^ -lm -o $@
 
+# the stream benchmark's load client (libwebsockets' client API)
+$(BUILD)/bench/bench_stream_client: bench/bench_stream_client.c | deps
+	@mkdir -p $(dir $@)
+	$(CC) $(WARN) $(OPT) $< $(PKG_CFLAGS) $(PKG_LIBS) -lpthread -lm -o $@
+
 $(BUILD)/bench/bench_peers: bench/bench_peers.c $(call rel_objs,$(CORE_SRC))
 	@mkdir -p $(dir $@)
 	$(CC) $(WARN) $(OPT) -Isrc $^ -lm -o $@
@@ -132,7 +137,7 @@ $(BUILD)/bench/bench_peers: bench/bench_peers.c $(call rel_objs,$(CORE_SRC))
 # alternating rounds, bvhd beside three.js, numpy/scipy, nginx and the strtod reader).
 # Knobs: BENCH_ROUNDS (3), BENCH_QUICK=1 (a short run); docs/BENCHMARKS.md.
 # tools/bench_deps.sh installs the peers it lacks (apt-get as root; npm ci).
-bench: $(BUILD)/bench/bench_core $(BUILD)/bench/bench_ik $(BUILD)/bench/bench_peers $(BUILD)/bvhd
+bench: $(BUILD)/bench/bench_core $(BUILD)/bench/bench_ik $(BUILD)/bench/bench_peers $(BUILD)/bench/bench_stream_client $(BUILD)/bvhd
 	@tools/bench_deps.sh
 	node bench/bench_summary.mjs
 
