@@ -34,6 +34,117 @@ json_t *api_frame_new(const bvh_clip *clip, int frame, double time_s,
                      "orientations", api_vectors_new(orientations, clip->joint_count, 4));
 }
 
+void api_frame_write(jsonw *w, const bvh_clip *clip, int frame, double time_s,
+                     const double *positions, const double *orientations)
+{
+    jsonw_object_begin(w);
+    jsonw_key(w, "frame");
+    jsonw_int(w, frame);
+    jsonw_key(w, "time");
+    jsonw_real(w, time_s);
+    jsonw_key(w, "positions");
+    jsonw_array_begin(w);
+    for (int j = 0; j < clip->joint_count; j++)
+        jsonw_reals(w, positions + 3 * (size_t)j, 3);
+    jsonw_array_end(w);
+    jsonw_key(w, "orientations");
+    jsonw_array_begin(w);
+    for (int j = 0; j < clip->joint_count; j++)
+        jsonw_reals(w, orientations + 4 * (size_t)j, 4);
+    jsonw_array_end(w);
+    jsonw_object_end(w);
+}
+
+static json_t *numbers_new(const double *values, int count)
+{
+    json_t *list = json_array();
+    for (int i = 0; list && i < count; i++)
+        if (json_array_append_new(list, json_real(values[i]))) {
+            json_decref(list);
+            return NULL;
+        }
+    return list;
+}
+
+json_t *api_ik_result_new(const ik_solution *s)
+{
+    const bvh_clip *clip = s->clip;
+    json_t *names = json_array();
+    for (int k = 0; names && k < s->chain_count; k++)
+        json_array_append_new(names, json_string(clip->joints[s->chain[k]].name));
+    return json_pack(
+        "{s:s, s:b, s:f, s:f, s:i, s:o, s:f, s:o, s:s, s:[f,f,f], s:o, s:o, s:[f,f,f], s:o, "
+        "s:s, s:o}",
+        "solver", ik_solver_name(s->solver),
+        "reached", s->reached,
+        "error", s->error,
+        "tolerance", s->tolerance,
+        "iterations", s->iterations,
+        "trace", numbers_new(s->trace, s->iterations),
+        "elapsed_us", s->elapsed_us,
+        "chain", names,
+        "space", ik_space_name(s->space),
+        "target", s->target[0], s->target[1], s->target[2],
+        "frame", api_frame_new(clip, s->frame, s->time_s, s->positions, s->orientations),
+        "rotations", api_vectors_new(s->rotations, clip->joint_count, 4),
+        "root_position", s->root_position[0], s->root_position[1], s->root_position[2],
+        "channels", numbers_new(s->channels, clip->channel_count),
+        "limits", ik_limits_mode_name(s->limits),
+        "pole", s->has_pole ? numbers_new(s->pole, 3) : json_null());
+}
+
+void api_ik_result_write(jsonw *w, const ik_solution *s, const char *clip_id)
+{
+    const bvh_clip *clip = s->clip;
+    jsonw_object_begin(w);
+    jsonw_key(w, "solver");
+    jsonw_string(w, ik_solver_name(s->solver));
+    jsonw_key(w, "reached");
+    jsonw_bool(w, s->reached);
+    jsonw_key(w, "error");
+    jsonw_real(w, s->error);
+    jsonw_key(w, "tolerance");
+    jsonw_real(w, s->tolerance);
+    jsonw_key(w, "iterations");
+    jsonw_int(w, s->iterations);
+    jsonw_key(w, "trace");
+    jsonw_reals(w, s->trace, (size_t)(s->iterations > 0 ? s->iterations : 0));
+    jsonw_key(w, "elapsed_us");
+    jsonw_real(w, s->elapsed_us);
+    jsonw_key(w, "chain");
+    jsonw_array_begin(w);
+    for (int k = 0; k < s->chain_count; k++)
+        jsonw_string(w, clip->joints[s->chain[k]].name);
+    jsonw_array_end(w);
+    jsonw_key(w, "space");
+    jsonw_string(w, ik_space_name(s->space));
+    jsonw_key(w, "target");
+    jsonw_reals(w, s->target, 3);
+    jsonw_key(w, "frame");
+    api_frame_write(w, clip, s->frame, s->time_s, s->positions, s->orientations);
+    jsonw_key(w, "rotations");
+    jsonw_array_begin(w);
+    for (int j = 0; j < clip->joint_count; j++)
+        jsonw_reals(w, s->rotations + 4 * (size_t)j, 4);
+    jsonw_array_end(w);
+    jsonw_key(w, "root_position");
+    jsonw_reals(w, s->root_position, 3);
+    jsonw_key(w, "channels");
+    jsonw_reals(w, s->channels, (size_t)clip->channel_count);
+    jsonw_key(w, "limits");
+    jsonw_string(w, ik_limits_mode_name(s->limits));
+    jsonw_key(w, "pole");
+    if (s->has_pole)
+        jsonw_reals(w, s->pole, 3);
+    else
+        jsonw_null(w);
+    if (clip_id) {
+        jsonw_key(w, "clip");
+        jsonw_string(w, clip_id);
+    }
+    jsonw_object_end(w);
+}
+
 static json_t *joint_new(const bvh_joint *joint)
 {
     json_t *channels = json_array();

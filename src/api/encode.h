@@ -14,6 +14,8 @@
 
 #include <jansson.h>
 
+#include "api/ik_run.h"
+#include "api/jsonw.h"
 #include "core/bvh.h"
 #include "core/humanoid.h"
 
@@ -36,6 +38,19 @@ json_t *api_humanoid_new(const bvh_clip *clip, const humanoid_map *map);
 /* One FRAME object from global positions and orientations. */
 json_t *api_frame_new(const bvh_clip *clip, int frame, double time_s,
                       const double *positions, const double *orientations);
+
+/* The same FRAME object written straight to text by a streaming writer
+ * (the hot path: cached frames, streams, IK results); the bytes are
+ * json_dumps's of api_frame_new's object at the writer's precision. */
+void api_frame_write(jsonw *w, const bvh_clip *clip, int frame, double time_s,
+                     const double *positions, const double *orientations);
+
+/* The IK result object of a solution (api/ik_run.h lists its fields). */
+json_t *api_ik_result_new(const ik_solution *solution);
+
+/* The same object written by a streaming writer, with "clip": clip_id
+ * appended when clip_id is not NULL (what POST /ik answers). */
+void api_ik_result_write(jsonw *w, const ik_solution *solution, const char *clip_id);
 
 /* {"name","joints":[names],"parents":[...],"frames":[]}: the frame list
  * is empty, for the caller to append FRAME objects to. */

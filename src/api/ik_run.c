@@ -301,22 +301,10 @@ static int starting_pose(const bvh_clip *clip, const ik_request *request, double
     return bvhd_error_set(err, BVHD_E_ARGUMENT, 0, 0, "unknown pose source");
 }
 
-static json_t *numbers_new(const double *values, int count)
+/* Solve; with `want_pose`, also the solved pose's FK and channel row. */
+static int solve(const bvh_clip *clip, const ik_request *request, bool want_pose,
+                 ik_solution *out, ik_summary *summary_out, bvhd_error *err)
 {
-    json_t *list = json_array();
-    for (int i = 0; list && i < count; i++)
-        if (json_array_append_new(list, json_real(values[i]))) {
-            json_decref(list);
-            return NULL;
-        }
-    return list;
-}
-
-int ik_run(const bvh_clip *clip, const ik_request *request, json_t **result_out,
-           ik_summary *summary_out, bvhd_error *err)
-{
-    if (result_out)
-        *result_out = NULL;
     const ik_goal *goal = &request->goal;
     size_t joints = (size_t)clip->joint_count;
     int iterations = goal->options.max_iterations ? goal->options.max_iterations
@@ -352,39 +340,51 @@ int ik_run(const bvh_clip *clip, const ik_request *request, json_t **result_out,
     }
     if (rc == 0 && summary_out)
         *summary_out = (ik_summary){result.reached, result.error, result.iterations, elapsed};
-    if (rc == 0 && result_out) {
-        fk_pose(clip, out_r, out_t, pos, ori);
-        bvh_pose_to_channels(clip, out_r, out_t, row);
-        double pole[3];
-        bool has_pole = ik_plan_pole(plan, pole);
-        int count;
-        const int *path = ik_chain_joints(ik_plan_chain(plan), &count);
-        json_t *names = json_array();
-        for (int k = 0; names && k < count; k++)
-            json_array_append_new(names, json_string(clip->joints[path[k]].name));
-        *result_out = json_pack(
-            "{s:s, s:b, s:f, s:f, s:i, s:o, s:f, s:o, s:s, s:[f,f,f], s:o, s:o, s:[f,f,f], s:o, "
-            "s:s, s:o}",
-            "solver", ik_solver_name(goal->options.solver),
-            "reached", result.reached,
-            "error", result.error,
-            "tolerance", result.tolerance,
-            "iterations", result.iterations,
-            "trace", numbers_new(trace, result.iterations),
-            "elapsed_us", elapsed,
-            "chain", names,
-            "space", ik_space_name(goal->space),
-            "target", target_world[0], target_world[1], target_world[2],
-            "frame", api_frame_new(clip, frame_number, time_s, pos, ori),
-            "rotations", api_vectors_new(out_r, clip->joint_count, 4),
-            "root_position", out_t[0], out_t[1], out_t[2],
-            "channels", numbers_new(row, clip->channel_count),
-            "limits", ik_limits_mode_name(ik_plan_limits(plan)),
-            "pole", has_pole ? numbers_new(pole, 3) : json_null());
-        if (*result_out == NULL)
-            rc = bvhd_error_set(err, BVHD_E_NOMEM, 0, 0, "out of memory encoding the result");
+    if (rc || !want_pose) {
+        ik_plan_free(plan);
+        free(block);
+        return rc;
     }
-    ik_plan_free(plan);
-    free(block);
-    return rc;
+    fk_pose(clip, out_r, out_t, pos, ori);
+    bvh_pose_to_channels(clip, out_r, out_t, row);
+    *out = (ik_solution){
+        .clip = clip, .solver = goal->options.solver, .reached = result.reached,
+        .error = result.error, .tolerance = result.tolerance, .iterations = result.iterations,
+        .trace = trace, .elapsed_us = elapsed, .space = goal->space, .frame = frame_number,
+        .time_s = time_s, .positions = pos, .orientations = ori, .rotations = out_r,
+        .root_position = out_t, .channels = row, .limits = ik_plan_limits(plan),
+        .owned_plan = plan, .owned_block = block};
+    out->chain = ik_chain_joints(ik_plan_chain(plan), &out->chain_count);
+    memcpy(out->target, target_world, sizeof out->target);
+    out->has_pole = ik_plan_pole(plan, out->pole);
+    return 0;
+}
+
+int ik_run_solve(const bvh_clip *clip, const ik_request *request, ik_solution *out,
+                 bvhd_error *err)
+{
+    return solve(clip, request, true, out, NULL, err);
+}
+
+void ik_solution_fini(ik_solution *solution)
+{
+    ik_plan_free(solution->owned_plan);
+    free(solution->owned_block);
+    memset(solution, 0, sizeof *solution);
+}
+
+int ik_run(const bvh_clip *clip, const ik_request *request, json_t **result_out,
+           ik_summary *summary_out, bvhd_error *err)
+{
+    if (result_out)
+        *result_out = NULL;
+    ik_solution solution;
+    int rc = solve(clip, request, result_out != NULL, &solution, summary_out, err);
+    if (rc || result_out == NULL)
+        return rc;
+    *result_out = api_ik_result_new(&solution);
+    ik_solution_fini(&solution);
+    if (*result_out == NULL)
+        return bvhd_error_set(err, BVHD_E_NOMEM, 0, 0, "out of memory encoding the result");
+    return 0;
 }

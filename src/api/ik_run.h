@@ -129,6 +129,42 @@ typedef struct {
     double elapsed_us;
 } ik_summary;
 
+/* One solved request, as plain data: what the IK result object carries
+ * (api/encode.h writes it, as a jansson object or straight to text). The
+ * pointers are into memory the solution owns (ik_solution_fini frees it);
+ * chain points into the plan it keeps. */
+typedef struct {
+    const bvh_clip *clip;
+    ik_solver solver;
+    bool reached;
+    double error, tolerance;
+    int iterations;
+    const double *trace;          /* iterations errors */
+    double elapsed_us;
+    const int *chain;             /* chain_count joints, base -> end */
+    int chain_count;
+    ik_space space;
+    double target[3];             /* world */
+    int frame;                    /* the FRAME's number (-1: rest or channels) */
+    double time_s;
+    const double *positions;      /* joint_count x 3, global, solved */
+    const double *orientations;   /* joint_count x 4, global [x, y, z, w] */
+    const double *rotations;      /* joint_count x 4, local, solved */
+    const double *root_position;  /* 3 */
+    const double *channels;       /* clip->channel_count, one MOTION row */
+    ik_limits_mode limits;
+    bool has_pole;
+    double pole[3];
+    ik_plan *owned_plan;
+    double *owned_block;
+} ik_solution;
+
+/* Solve the request on `clip` into *out (filled on success only; release
+ * it with ik_solution_fini). Errors as ik_run's. */
+int ik_run_solve(const bvh_clip *clip, const ik_request *request, ik_solution *out,
+                 bvhd_error *err);
+void ik_solution_fini(ik_solution *solution);
+
 /* Solve the request on `clip`. On success returns 0 and, when result_out
  * is non-NULL, stores a new reference to the result object; summary_out
  * (optional) receives the headline numbers. On failure returns a negative

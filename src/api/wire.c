@@ -1,32 +1,17 @@
 /* wire.c - the output formats of bvhd into caller buffers (see wire.h). */
 #include "api/wire.h"
 
-#include <jansson.h>
 #include <stdint.h>
 #include <string.h>
 
 #include "api/encode.h"
+#include "api/jsonw.h"
 #include "api/le_bytes.h"
 
 /* ======================================================================
- * JSON: built by jansson, dumped with json_dumpb into the caller's buffer
+ * JSON: written by the streaming writer (api/jsonw.h) into the caller's
+ * buffer, the bytes jansson's json_dumps would write
  * ====================================================================== */
-
-static size_t json_flags(int precision)
-{
-    return JSON_COMPACT | JSON_REAL_PRECISION(precision);
-}
-
-/* json_dumpb into buf + offset with what is left of capacity (nothing when
- * offset is already past it, which only measures). */
-static size_t dump_at(const json_t *value, int precision, char *buf, size_t offset,
-                      size_t capacity)
-{
-    char none;
-    if (buf == NULL || offset >= capacity)
-        return json_dumpb(value, &none, 0, json_flags(precision));
-    return json_dumpb(value, buf + offset, capacity - offset, json_flags(precision));
-}
 
 static bool pose_valid(const wire_pose *pose)
 {
@@ -34,36 +19,56 @@ static bool pose_valid(const wire_pose *pose)
            (pose->clip->joint_count == 0 || (pose->positions && pose->orientations));
 }
 
-size_t wire_frame_json(const wire_pose *pose, int precision, char *buf, size_t capacity)
+/* A writer over buf + offset with what is left of capacity (nothing when
+ * offset is already past it, which only measures). */
+static void writer_at(jsonw *w, int precision, char *buf, size_t offset, size_t capacity)
 {
-    if (!pose_valid(pose))
-        return 0;
-    json_t *object = api_frame_new(pose->clip, pose->frame, pose->time_s, pose->positions,
-                                   pose->orientations);
-    if (object == NULL)
-        return 0;
-    size_t length = dump_at(object, precision, buf, 0, capacity);
-    json_decref(object);
-    return length;
+    if (buf == NULL || offset >= capacity)
+        jsonw_init(w, NULL, 0, precision);
+    else
+        jsonw_init(w, buf + offset, capacity - offset, precision);
 }
 
-static json_t *stream_head_new(const wire_stream_head *head)
+size_t wire_frame_json(const wire_pose *pose, int precision, char *buf, size_t capacity)
 {
-    json_t *object = json_pack("{s:s, s:s, s:f}", "type", "frame", "clip", head->clip_id,
-                               "t", head->t);
-    if (object == NULL)
-        return NULL;
-    if (head->live && json_object_set_new(object, "live", json_true()))
-        goto fail;
-    if (head->ik &&
-        json_object_set_new(object, "ik",
-                            json_pack("{s:b, s:f, s:i}", "reached", head->ik_reached, "error",
-                                      head->ik_error, "iterations", head->ik_iterations)))
-        goto fail;
-    return object;
-fail:
-    json_decref(object);
-    return NULL;
+    if (!pose_valid(pose) || precision < 0 || precision > 31)
+        return 0;
+    jsonw w;
+    writer_at(&w, precision, buf, 0, capacity);
+    api_frame_write(&w, pose->clip, pose->frame, pose->time_s, pose->positions,
+                    pose->orientations);
+    return jsonw_finish(&w);
+}
+
+static size_t stream_head(const wire_stream_head *head, int precision, char *buf,
+                          size_t capacity)
+{
+    jsonw w;
+    writer_at(&w, precision, buf, 0, capacity);
+    jsonw_object_begin(&w);
+    jsonw_key(&w, "type");
+    jsonw_string(&w, "frame");
+    jsonw_key(&w, "clip");
+    jsonw_string(&w, head->clip_id);
+    jsonw_key(&w, "t");
+    jsonw_real(&w, head->t);
+    if (head->live) {
+        jsonw_key(&w, "live");
+        jsonw_bool(&w, true);
+    }
+    if (head->ik) {
+        jsonw_key(&w, "ik");
+        jsonw_object_begin(&w);
+        jsonw_key(&w, "reached");
+        jsonw_bool(&w, head->ik_reached);
+        jsonw_key(&w, "error");
+        jsonw_real(&w, head->ik_error);
+        jsonw_key(&w, "iterations");
+        jsonw_int(&w, head->ik_iterations);
+        jsonw_object_end(&w);
+    }
+    jsonw_object_end(&w);
+    return jsonw_finish(&w);
 }
 
 /* The message is the head without its closing '}', a ',', and the FRAME
@@ -72,17 +77,13 @@ size_t wire_stream_json(const wire_stream_head *head, const char *frame_json,
                         size_t frame_json_length, const wire_pose *pose, int precision,
                         char *buf, size_t capacity)
 {
-    if (head == NULL || head->clip_id == NULL)
+    if (head == NULL || head->clip_id == NULL || precision < 0 || precision > 31)
         return 0;
     if (frame_json ? frame_json_length < 2 || frame_json[0] != '{' ||
                          frame_json[frame_json_length - 1] != '}'
                    : !pose_valid(pose))
         return 0;
-    json_t *head_object = stream_head_new(head);
-    if (head_object == NULL)
-        return 0;
-    size_t head_length = dump_at(head_object, precision, buf, 0, capacity);
-    json_decref(head_object);
+    size_t head_length = stream_head(head, precision, buf, capacity);
     if (head_length < 2)
         return 0;
     size_t join = head_length - 1; /* where the head's '}' was: the ',' goes here */
@@ -92,13 +93,12 @@ size_t wire_stream_json(const wire_stream_head *head, const char *frame_json,
         if (total <= capacity)
             memcpy(buf + join + 1, frame_json + 1, frame_json_length - 1);
     } else {
-        /* the FRAME is dumped over the head's '}', its '{' then becomes the ',' */
-        json_t *frame_object = api_frame_new(pose->clip, pose->frame, pose->time_s,
-                                             pose->positions, pose->orientations);
-        if (frame_object == NULL)
-            return 0;
-        size_t frame_length = dump_at(frame_object, precision, buf, join, capacity);
-        json_decref(frame_object);
+        /* the FRAME is written over the head's '}', its '{' then becomes the ',' */
+        jsonw w;
+        writer_at(&w, precision, buf, join, capacity);
+        api_frame_write(&w, pose->clip, pose->frame, pose->time_s, pose->positions,
+                        pose->orientations);
+        size_t frame_length = jsonw_finish(&w);
         if (frame_length < 2)
             return 0;
         total = join + frame_length;

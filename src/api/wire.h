@@ -12,11 +12,11 @@
  *
  * returns the number of bytes the complete output needs, and writes it to
  * buf only when that is <= capacity; 0 means failure (bad arguments, or out
- * of memory inside jansson for the JSON writers). buf may be NULL when
+ * of memory). buf may be NULL when
  * capacity is 0, which measures. Nothing is ever written at or past
  * buf + capacity. When the output does not fit, the binary writers leave
  * buf untouched; the JSON writers may leave a partial text in
- * buf[0, capacity) (jansson's json_dumpb writes as it goes), so the caller
+ * buf[0, capacity) (the streaming writer writes as it goes), so the caller
  * must not use buf then. Text outputs are not NUL-terminated.
  *
  * The binary writers do not allocate. All numbers are little-endian;
@@ -57,7 +57,10 @@ typedef struct wire_stream_head {
  * "orientations":[[x,y,z,w]...]}, compact, numbers with `precision`
  * significant digits (1..31; 0 means jansson's default of 17): exactly
  * the bytes of json_dumps(api_frame_new(...), JSON_COMPACT |
- * JSON_REAL_PRECISION(precision)). */
+ * JSON_REAL_PRECISION(precision)), written by api/jsonw.h with the
+ * correctly rounded formatter of api/dtoa.h (no jansson, no printf on the
+ * common path). A non-finite number, which jansson refuses, is written as
+ * null. */
 size_t wire_frame_json(const wire_pose *pose, int precision, char *buf, size_t capacity);
 
 /* The stream's JSON frame message
@@ -66,7 +69,7 @@ size_t wire_frame_json(const wire_pose *pose, int precision, char *buf, size_t c
  * where the FRAME fields come from `frame_json` (frame_json_length bytes of
  * an already encoded FRAME object, e.g. store_frame_json's) when it is not
  * NULL, else from `pose` encoded as wire_frame_json does. The head is
- * encoded by jansson with the same `precision`. Returns 0 as well when
+ * written the same way, with the same `precision`. Returns 0 as well when
  * frame_json is not a JSON object text or both sources are NULL. */
 size_t wire_stream_json(const wire_stream_head *head, const char *frame_json,
                         size_t frame_json_length, const wire_pose *pose, int precision,
