@@ -20,6 +20,7 @@
 #include "api/encode.h"
 #include "api/gltf.h"
 #include "api/ik_run.h"
+#include "api/jsonw.h"
 #include "api/wire.h"
 #include "core/fk.h"
 #include "core/retarget.h"
@@ -643,18 +644,24 @@ void h_ik(const handler_context *ctx, const http_request *request, http_response
         ik.ik.source = clip->frame_count > 0 ? IK_POSE_FRAME : IK_POSE_REST;
         ik.ik.frame = 0;
     }
-    json_t *result = NULL;
+    ik_solution solution;
     bvhd_error core = {0};
     if (ik.ik.source == IK_POSE_CHANNELS && ik.channel_count != clip->channel_count) {
         http_fail(response, API_E_BAD_ARGUMENT,
                   "$.channels: must be %d numbers (one MOTION row of clip '%s'), not %d",
                   clip->channel_count, e->id, ik.channel_count);
-    } else if (ik_run(clip, &ik.ik, &result, NULL, &core)) {
+    } else if (ik_run_solve(clip, &ik.ik, &solution, &core)) {
         fail_core(response, &core);
     } else {
-        json_object_set_new(result, "clip", json_string(e->id));
-        reply_json(ctx, response, API_OK, result);
-        response->json_precision = 12;
+        /* the result object written straight to text, 12 digits (the
+         * bytes json_dumps of ik_run's object with "clip" appended gave) */
+        jsonw w;
+        jsonw_init_growing(&w, 1024 + (size_t)clip->joint_count * 160, 12);
+        api_ik_result_write(&w, &solution, e->id);
+        ik_solution_fini(&solution);
+        size_t length = 0;
+        char *text = jsonw_take(&w, &length);
+        reply_bytes(response, text, length, "application/json");
     }
     api_ik_http_request_fini(&ik);
     store_entry_release(e);
