@@ -136,6 +136,7 @@ int cmd_serve(int argc, char **argv)
         fprintf(stderr, "bvhd: out of memory\n");
         return CLI_EXIT_FAILURE;
     }
+    store_set_frame_cache_bytes(clips, (size_t)cfg.frame_cache_mb << 20);
     library *lib = library_new(clips, &cfg, &stats);
     if (lib == NULL || library_scan(lib, library_now(), true) < 0) {
         if (lib == NULL)

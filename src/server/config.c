@@ -72,6 +72,9 @@ static const config_key keys[] = {
      "parser limit on hierarchy nesting"},
     {"json_precision", KEY_INT, FIELD(json_precision), "7", 3, 17,
      "significant digits of floats in served JSON"},
+    {"frame_cache_mb", KEY_INT, FIELD(frame_cache_mb), "64", 0, 1048576,
+     "MiB of encoded FRAME JSON kept for GET /clips/{id}/frames and streams, one LRU across "
+     "all clips (0 = keep none); hits, misses and evictions are in /metrics"},
     {"connection_timeout_s", KEY_INT, FIELD(connection_timeout_s), "30", 1, 3600,
      "idle HTTP connections are closed after this many seconds"},
     {"access_log", KEY_BOOL, FIELD(access_log), "true", 0, 0,

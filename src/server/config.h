@@ -33,6 +33,7 @@ typedef struct {
     int max_joints;                /* parser limit */
     int max_depth;                 /* parser limit */
     int json_precision;            /* significant digits of served floats */
+    int frame_cache_mb;            /* MiB of encoded frame texts kept (LRU); 0 = none */
     int connection_timeout_s;      /* idle HTTP connections are closed after this */
     bool access_log;               /* one line per request on stderr */
     int cors_origin_count;

@@ -21,6 +21,7 @@
 #include "api/gltf.h"
 #include "api/ik_run.h"
 #include "api/jsonw.h"
+#include "api/le_bytes.h"
 #include "api/wire.h"
 #include "core/fk.h"
 #include "core/retarget.h"
@@ -95,7 +96,7 @@ void http_response_fini(http_response *response)
     response->json = NULL;
     free(response->bytes);
     response->bytes = NULL;
-    store_entry_release(response->shared_owner);
+    frame_text_release(response->shared_owner);
     response->shared_owner = NULL;
     response->shared = NULL;
 }
@@ -444,24 +445,55 @@ void h_frame(const handler_context *ctx, const http_request *request, http_respo
         store_entry_release(e);
         return;
     }
-    size_t length;
-    const char *frame = store_frame_json(e, (int)n, &length);
+    frame_text *frame = store_frame_text(e, (int)n);
+    store_entry_release(e);
     if (frame == NULL) {
         http_fail(response, API_E_NO_MEMORY, "out of memory");
-        store_entry_release(e);
         return;
     }
-    /* zero copy: the response keeps the entry (and so the text) alive */
+    /* zero copy: the response holds a reference to the text, which the
+     * frame cache may evict meanwhile */
     response->code = API_OK;
-    response->shared = frame;
-    response->shared_owner = e;
-    response->length = length;
+    response->shared = frame->data;
+    response->shared_owner = frame;
+    response->length = frame->length;
     response->content_type = "application/json";
 }
 
 static bool wants_binary(const http_request *request)
 {
     return request->accept && strstr(request->accept, "application/octet-stream") != NULL;
+}
+
+/* The BVHF body (api/wire.h) of `count` frames from, from + step, ...
+ * (inside the clip), FK computed one frame at a time into a small buffer:
+ * the header as wire_bvhf writes it, the positions as wire_f32 writes
+ * them. A new buffer of *length_out bytes, or NULL when out of memory. */
+static char *bvhf_body(const store_entry *e, int from, int step, int count, size_t *length_out)
+{
+    const bvh_clip *clip = e->clip;
+    size_t joints = (size_t)clip->joint_count;
+    size_t length = wire_bvhf_size((size_t)count, joints);
+    unsigned char *data = length ? malloc(length) : NULL;
+    double *pose = malloc((joints ? joints : 1) * 7 * sizeof *pose);
+    bool ok = data && pose;
+    /* the header of an empty range, then its frame count: the layout is
+     * wire.h's (u32 frames at byte 8) */
+    ok = ok && wire_bvhf(clip, NULL, from, step, 0, data, WIRE_HEADER_BYTES) == WIRE_HEADER_BYTES;
+    if (ok)
+        le_put_u32(data + 8, (uint32_t)count);
+    for (int k = 0; ok && k < count; k++) {
+        ok = store_entry_pose(e, from + k * step, pose, pose + joints * 3) == 0;
+        unsigned char *at = data + WIRE_HEADER_BYTES + (size_t)k * joints * 12;
+        ok = ok && wire_f32(pose, joints * 3, at, joints * 12) == joints * 12;
+    }
+    free(pose);
+    if (!ok) {
+        free(data);
+        return NULL;
+    }
+    *length_out = length;
+    return (char *)data;
 }
 
 void h_frames(const handler_context *ctx, const http_request *request, http_response *response)
@@ -492,16 +524,11 @@ void h_frames(const handler_context *ctx, const http_request *request, http_resp
         store_entry_release(e);
         return;
     }
+    size_t length = 0;
     if (wants_binary(request)) {
-        size_t length = wire_bvhf(clip, e->positions, (int)range.from, (int)range.step,
-                                  (int)count, NULL, 0);
-        char *data = length ? malloc(length) : NULL;
-        if (data)
-            wire_bvhf(clip, e->positions, (int)range.from, (int)range.step, (int)count,
-                      (unsigned char *)data, length);
-        reply_bytes(response, data, length, "application/octet-stream");
+        char *body = bvhf_body(e, (int)range.from, (int)range.step, (int)count, &length);
+        reply_bytes(response, body, length, "application/octet-stream");
     } else {
-        size_t length;
         char *body = store_frames_json(e, (int)range.from, (int)range.step, (int)count, &length);
         reply_bytes(response, body, length, "application/json");
     }
@@ -686,8 +713,16 @@ void h_metrics(const handler_context *ctx, const http_request *request, http_res
         return;
     }
     size_t length = strlen(text);
-    char *extra = ctx->extra_metrics ? ctx->extra_metrics(ctx->extra_metrics_cls) : NULL;
-    if (extra) {
+    frame_cache_stats cache;
+    store_frame_cache_stats(ctx->clips, &cache);
+    metrics_cache counters = {cache.hits, cache.misses, cache.evictions, cache.bytes,
+                              cache.limit_bytes, cache.texts};
+    char *parts[2] = {metrics_render_cache(&counters),
+                      ctx->extra_metrics ? ctx->extra_metrics(ctx->extra_metrics_cls) : NULL};
+    for (int i = 0; i < 2; i++) {
+        char *extra = parts[i];
+        if (extra == NULL)
+            continue;
         size_t extra_length = strlen(extra);
         char *joined = realloc(text, length + extra_length + 1);
         if (joined) {

@@ -63,7 +63,7 @@ enum { HTTP_MAX_HEADERS = 4 };
 /* One response. Exactly one body form is used: `json` (a new reference,
  * encoded with `json_precision` digits), `bytes` (malloc'd, freed by the
  * sender), `shared` (text owned by `shared_owner`, whose reference the
- * response holds), `fd` (an open file of `length` bytes, closed by the
+ * response holds: a frame text, server/frame_cache.h), `fd` (an open file of `length` bytes, closed by the
  * sender; -1 when none: set by http_response_init), or none. For an error, `error` holds code and message
  * and the sender encodes {"error":{"code","message"[,"line"]}}. */
 typedef struct {
@@ -73,7 +73,7 @@ typedef struct {
     int json_precision;
     char *bytes;
     const char *shared;
-    store_entry *shared_owner;
+    frame_text *shared_owner;
     size_t length;                  /* of bytes or shared */
     const char *content_type;       /* of bytes or shared */
     char etag[64];                  /* "" for none */

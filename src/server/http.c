@@ -180,9 +180,9 @@ static bool origin_allowed(const http_server *s, const char *origin)
     return false;
 }
 
-static void release_entry(void *cls)
+static void release_shared(void *cls)
 {
-    store_entry_release(cls);
+    frame_text_release(cls);
 }
 
 /* The MHD response of an http_response (which gives up what it holds);
@@ -213,7 +213,7 @@ static struct MHD_Response *build(http_response *out, size_t *length_out)
         *length_out = out->length;
     } else if (out->shared) {
         response = MHD_create_response_from_buffer_with_free_callback_cls(
-            out->length, (void *)out->shared, release_entry, out->shared_owner);
+            out->length, (void *)out->shared, release_shared, out->shared_owner);
         if (response)
             out->shared_owner = NULL; /* the response holds the reference now */
         *length_out = out->length;

@@ -180,3 +180,36 @@ char *metrics_render_clients(const metrics_client *clients, size_t count)
     }
     return t.data;
 }
+
+char *metrics_render_cache(const metrics_cache *c)
+{
+    text t = {malloc(1024), 0, 1024, 0};
+    if (t.data == NULL)
+        return NULL;
+    t.data[0] = '\0';
+    emit(&t, "# HELP bvhd_frame_cache_hits_total Frame texts served from the frame cache.\n"
+             "# TYPE bvhd_frame_cache_hits_total counter\nbvhd_frame_cache_hits_total %lu\n",
+         c->hits);
+    emit(&t, "# HELP bvhd_frame_cache_misses_total Frame texts not in the frame cache, encoded "
+             "on demand.\n# TYPE bvhd_frame_cache_misses_total counter\n"
+             "bvhd_frame_cache_misses_total %lu\n",
+         c->misses);
+    emit(&t, "# HELP bvhd_frame_cache_evictions_total Frame texts evicted to stay within "
+             "frame_cache_mb.\n# TYPE bvhd_frame_cache_evictions_total counter\n"
+             "bvhd_frame_cache_evictions_total %lu\n",
+         c->evictions);
+    emit(&t, "# HELP bvhd_frame_cache_bytes Bytes held by the frame cache.\n"
+             "# TYPE bvhd_frame_cache_bytes gauge\nbvhd_frame_cache_bytes %zu\n",
+         c->bytes);
+    emit(&t, "# HELP bvhd_frame_cache_limit_bytes The frame cache's bound (frame_cache_mb).\n"
+             "# TYPE bvhd_frame_cache_limit_bytes gauge\nbvhd_frame_cache_limit_bytes %zu\n",
+         c->limit_bytes);
+    emit(&t, "# HELP bvhd_frame_cache_texts Frame texts in the frame cache.\n"
+             "# TYPE bvhd_frame_cache_texts gauge\nbvhd_frame_cache_texts %zu\n",
+         c->texts);
+    if (t.failed) {
+        free(t.data);
+        return NULL;
+    }
+    return t.data;
+}

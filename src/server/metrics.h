@@ -48,6 +48,18 @@ typedef struct {
  * client) in the text exposition: a new string, or NULL. */
 char *metrics_render_clients(const metrics_client *clients, size_t count);
 
+/* The frame cache's counters (server/frame_cache.h), for
+ * metrics_render_cache. */
+typedef struct {
+    unsigned long hits, misses, evictions;
+    size_t bytes, limit_bytes, texts;
+} metrics_cache;
+
+/* The frame cache families in the text exposition: a new string, or NULL.
+ *   bvhd_frame_cache_hits_total, _misses_total, _evictions_total (counters),
+ *   bvhd_frame_cache_bytes, _limit_bytes, _texts (gauges). */
+char *metrics_render_cache(const metrics_cache *cache);
+
 /* Label value of a route ("clips", "frame", ...). */
 const char *metrics_route_name(metrics_route route);
 

@@ -6,7 +6,8 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "api/wire.h"
+#include "api/encode.h"
+#include "api/jsonw.h"
 #include "core/fk.h"
 
 struct store {
@@ -15,7 +16,33 @@ struct store {
     size_t count, capacity;
     unsigned long generation;
     int json_precision;
+    frame_cache *cache;    /* one reference; each published entry holds one more */
 };
+
+/* ---- the text store_frame_json pinned for each thread --------------------- */
+
+static pthread_key_t pin_key;
+static pthread_once_t pin_once = PTHREAD_ONCE_INIT;
+
+static void pin_destroy(void *text)
+{
+    frame_text_release(text);
+}
+
+static void pin_init(void)
+{
+    pthread_key_create(&pin_key, pin_destroy);
+}
+
+/* Pin `text` (a reference the caller gives) for this thread, letting go of
+ * the one pinned before. */
+static void pin(frame_text *text)
+{
+    pthread_once(&pin_once, pin_init);
+    frame_text *before = pthread_getspecific(pin_key);
+    pthread_setspecific(pin_key, text);
+    frame_text_release(before);
+}
 
 int store_valid_id(const char *id)
 {
@@ -38,7 +65,23 @@ store *store_new(int json_precision)
         return NULL;
     pthread_rwlock_init(&s->lock, NULL);
     s->json_precision = json_precision;
+    s->cache = frame_cache_new((size_t)STORE_FRAME_CACHE_DEFAULT_MB << 20);
+    if (s->cache == NULL) {
+        pthread_rwlock_destroy(&s->lock);
+        free(s);
+        return NULL;
+    }
     return s;
+}
+
+void store_set_frame_cache_bytes(store *s, size_t bytes)
+{
+    frame_cache_set_limit(s->cache, bytes);
+}
+
+void store_frame_cache_stats(store *s, frame_cache_stats *out)
+{
+    frame_cache_stats_get(s->cache, out);
 }
 
 void store_free(store *s)
@@ -48,20 +91,18 @@ void store_free(store *s)
     for (size_t i = 0; i < s->count; i++)
         store_entry_release(s->entries[i]);
     free(s->entries);
+    frame_cache_release(s->cache);
     pthread_rwlock_destroy(&s->lock);
     free(s);
+    pin(NULL);
 }
 
 static void entry_free(store_entry *e)
 {
-    if (e->frame_json) {
-        for (int f = 0; f < e->clip->frame_count; f++)
-            free(atomic_load(&e->frame_json[f]));
-        free((void *)e->frame_json);
-        free((void *)e->frame_json_length);
+    if (e->cache) {
+        frame_cache_drop_owner(e->cache, e);
+        frame_cache_release(e->cache);
     }
-    free(e->positions);
-    free(e->orientations);
     free(e->rest_positions);
     free(e->rest_orientations);
     bvh_clip_free(e->clip);
@@ -79,20 +120,14 @@ store_entry *store_entry_new(const char *id, bvh_clip *clip, int json_precision)
     e->clip = clip;
     atomic_init(&e->references, 1);
     e->json_precision = json_precision;
-    size_t joints = (size_t)clip->joint_count, frames = (size_t)clip->frame_count;
+    size_t joints = (size_t)clip->joint_count;
     e->id = strdup(id);
-    e->positions = malloc((frames ? frames : 1) * joints * 3 * sizeof(double));
-    e->orientations = malloc((frames ? frames : 1) * joints * 4 * sizeof(double));
-    e->rest_positions = malloc(joints * 3 * sizeof(double));
-    e->rest_orientations = malloc(joints * 4 * sizeof(double));
-    e->frame_json = calloc(frames ? frames : 1, sizeof *e->frame_json);
-    e->frame_json_length = calloc(frames ? frames : 1, sizeof *e->frame_json_length);
-    if (!e->id || !e->positions || !e->orientations || !e->rest_positions ||
-        !e->rest_orientations || !e->frame_json || !e->frame_json_length) {
+    e->rest_positions = malloc((joints ? joints : 1) * 3 * sizeof(double));
+    e->rest_orientations = malloc((joints ? joints : 1) * 4 * sizeof(double));
+    if (!e->id || !e->rest_positions || !e->rest_orientations) {
         entry_free(e);
         return NULL;
     }
-    fk_frames(clip, 0, clip->frame_count, 1, e->positions, e->orientations);
     fk_rest(clip, e->rest_positions, e->rest_orientations);
     e->height = bvh_clip_height(clip);
     return e;
@@ -134,6 +169,10 @@ int store_publish(store *s, store_entry *entry)
     store_entry *old = NULL;
     pthread_rwlock_wrlock(&s->lock);
     entry->generation = ++s->generation;
+    if (entry->cache == NULL) { /* before any other thread can see the entry */
+        entry->cache = s->cache;
+        frame_cache_retain(s->cache);
+    }
     int found;
     size_t at = find(s, entry->id, &found);
     if (found) {
@@ -219,73 +258,98 @@ int store_entry_pose(const store_entry *e, int frame, double *positions, double 
 {
     if (frame < 0 || frame >= e->clip->frame_count)
         return BVHD_E_RANGE;
+    return fk_frame(e->clip, frame, positions, orientations);
+}
+
+/* Encode frame n of e (FK now) into `w`; false when out of memory. */
+static bool write_frame(store_entry *e, int frame, jsonw *w)
+{
     size_t joints = (size_t)e->clip->joint_count;
-    memcpy(positions, e->positions + (size_t)frame * joints * 3, joints * 3 * sizeof(double));
-    memcpy(orientations, e->orientations + (size_t)frame * joints * 4,
-           joints * 4 * sizeof(double));
-    return 0;
+    double *pose = malloc((joints ? joints : 1) * 7 * sizeof *pose);
+    if (pose == NULL)
+        return false;
+    fk_frame(e->clip, frame, pose, pose + joints * 3);
+    api_frame_write(w, e->clip, frame, frame * e->clip->frame_time_s, pose, pose + joints * 3);
+    free(pose);
+    return true;
+}
+
+/* The FRAME text of frame n encoded now: a new text, or NULL. */
+static frame_text *encode_frame(store_entry *e, int frame)
+{
+    /* one encode into a text sized for the worst number (sign, the digits,
+     * '.', "e-308", a separator), a second one in the rare case it is short */
+    size_t joints = (size_t)e->clip->joint_count;
+    int digits = e->json_precision > 0 && e->json_precision < 17 ? e->json_precision : 17;
+    size_t guess = 96 + joints * 7 * ((size_t)digits + 10);
+    frame_text *text = frame_text_new(guess);
+    for (int attempt = 0; text && attempt < 2; attempt++) {
+        jsonw w;
+        jsonw_init(&w, text->data, text->length, e->json_precision);
+        if (!write_frame(e, frame, &w))
+            break;
+        size_t length = jsonw_finish(&w);
+        if (length == 0)
+            break;
+        bool fits = length <= text->length;
+        text = frame_text_resize(text, length); /* cached: no slack */
+        if (fits)
+            return text;
+    }
+    frame_text_release(text);
+    return NULL;
+}
+
+frame_text *store_frame_text(store_entry *e, int frame)
+{
+    if (frame < 0 || frame >= e->clip->frame_count)
+        return NULL;
+    frame_text *text = e->cache ? frame_cache_get(e->cache, e, e->generation, frame) : NULL;
+    if (text)
+        return text;
+    text = encode_frame(e, frame);
+    if (text == NULL || e->cache == NULL)
+        return text;
+    frame_text *kept = frame_cache_put(e->cache, e, e->generation, frame, text);
+    frame_text_release(text);
+    return kept;
 }
 
 const char *store_frame_json(store_entry *e, int frame, size_t *length_out)
 {
-    char *text = atomic_load_explicit(&e->frame_json[frame], memory_order_acquire);
-    if (text) {
-        *length_out = atomic_load_explicit(&e->frame_json_length[frame], memory_order_relaxed);
-        return text;
-    }
-    size_t joints = (size_t)e->clip->joint_count;
-    wire_pose pose = {e->clip, frame, frame * e->clip->frame_time_s,
-                      e->positions + (size_t)frame * joints * 3,
-                      e->orientations + (size_t)frame * joints * 4};
-    /* one encode into a buffer sized for the worst number (sign, the
-     * digits, '.', "e-308", a separator), a second one in the rare case
-     * it is short */
-    int digits = e->json_precision > 0 && e->json_precision < 17 ? e->json_precision : 17;
-    size_t guess = 96 + joints * 7 * ((size_t)digits + 10);
-    text = malloc(guess + 1);
-    size_t length = text ? wire_frame_json(&pose, e->json_precision, text, guess) : 0;
-    if (length > guess) {
-        free(text);
-        text = malloc(length + 1);
-        if (text == NULL || wire_frame_json(&pose, e->json_precision, text, length) != length)
-            length = 0;
-    } else if (length > 0) {
-        char *fitted = realloc(text, length + 1); /* the text is cached: no slack */
-        if (fitted)
-            text = fitted;
-    }
-    if (length == 0) {
-        free(text);
+    frame_text *text = store_frame_text(e, frame);
+    if (text == NULL)
         return NULL;
-    }
-    text[length] = '\0';
-    /* store the length first: a reader that sees the pointer sees it too */
-    atomic_store_explicit(&e->frame_json_length[frame], length, memory_order_relaxed);
-    char *expected = NULL;
-    if (!atomic_compare_exchange_strong_explicit(&e->frame_json[frame], &expected, text,
-                                                 memory_order_acq_rel, memory_order_acquire)) {
-        free(text); /* another thread won; same content */
-        text = expected;
-    }
-    *length_out = length;
-    return text;
+    pin(text);
+    *length_out = text->length;
+    return text->data;
 }
 
 char *store_frames_json(store_entry *e, int from, int step, int count, size_t *length_out)
 {
-    const char **texts = malloc(((size_t)count + 1) * sizeof *texts);
-    size_t *lengths = malloc(((size_t)count + 1) * sizeof *lengths);
-    char *body = NULL;
-    bool ok = texts && lengths;
-    for (int k = 0; ok && k < count; k++)
-        ok = (texts[k] = store_frame_json(e, from + k * step, &lengths[k])) != NULL;
-    size_t length = ok ? wire_frames_json(texts, lengths, (size_t)count, NULL, 0) : 0;
-    if (length && (body = malloc(length + 1)) != NULL) {
-        wire_frames_json(texts, lengths, (size_t)count, body, length);
-        body[length] = '\0';
-        *length_out = length;
+    size_t joints = (size_t)e->clip->joint_count;
+    jsonw w;
+    jsonw_init_growing(&w, 64 + (size_t)(count > 0 ? count : 0) * (96 + joints * 7 * 12),
+                       e->json_precision);
+    jsonw_object_begin(&w);
+    jsonw_key(&w, "frames");
+    jsonw_array_begin(&w);
+    bool ok = true;
+    for (int k = 0; ok && k < count; k++) {
+        int frame = from + k * step;
+        frame_text *text = e->cache ? frame_cache_get(e->cache, e, e->generation, frame) : NULL;
+        if (text) {
+            jsonw_raw(&w, text->data, text->length);
+            frame_text_release(text);
+        } else {
+            ok = write_frame(e, frame, &w);
+        }
     }
-    free(texts);
-    free(lengths);
-    return body;
+    jsonw_array_end(&w);
+    jsonw_object_end(&w);
+    if (!ok) {
+        jsonw_discard(&w);
+        return NULL;
+    }
+    return jsonw_take(&w, length_out);
 }

@@ -375,9 +375,16 @@ static void test_ik(void **state)
     http_response_init(&r);
     h_ik(&f->ctx, &ik, &r);
     assert_int_equal(r.code, API_OK);
-    assert_true(json_is_true(json_object_get(r.json, "reached")));
-    assert_string_equal(json_string_value(json_object_get(r.json, "clip")), "reach");
-    assert_string_equal(json_string_value(json_object_get(r.json, "space")), "world");
+    /* the result is written straight to text (api_ik_result_write) */
+    assert_null(r.json);
+    assert_string_equal(r.content_type, "application/json");
+    json_error_t jerr;
+    json_t *result = json_loadb(r.bytes, r.length, 0, &jerr);
+    assert_non_null(result);
+    assert_true(json_is_true(json_object_get(result, "reached")));
+    assert_string_equal(json_string_value(json_object_get(result, "clip")), "reach");
+    assert_string_equal(json_string_value(json_object_get(result, "space")), "world");
+    json_decref(result);
     http_response_fini(&r);
     http_response_init(&r);
 
