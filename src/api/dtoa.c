@@ -129,15 +129,39 @@ static int digits_of(uint64_t bits, int precision, uint64_t *digits, int *expone
  * the layout of %g
  * ====================================================================== */
 
+static const char digit_pairs[201] =
+    "00010203040506070809101112131415161718192021222324252627282930313233343536373839"
+    "40414243444546474849505152535455565758596061626364656667686970717273747576777879"
+    "8081828384858687888990919293949596979899";
+
+/* The `count` (0..9) low decimal digits of value into out, leading zeros
+ * included. */
+static void put_digits(char *out, uint32_t value, int count)
+{
+    int i = count;
+    while (i >= 2) {
+        uint32_t pair = value % 100;
+        value /= 100;
+        out[i - 2] = digit_pairs[2 * pair];
+        out[i - 1] = digit_pairs[2 * pair + 1];
+        i -= 2;
+    }
+    if (i == 1)
+        out[0] = (char)('0' + value % 10);
+}
+
 /* %g of sign, digits (precision of them) and exponent; json: jansson's
  * spelling. Returns the length; buf is NUL-terminated. */
 static size_t layout(int negative, uint64_t digits, int exponent10, int precision, int json,
                      char *buf)
 {
     char d[20];
-    for (int i = precision - 1; i >= 0; i--) {
-        d[i] = (char)('0' + digits % 10);
-        digits /= 10;
+    if (precision > 8) { /* two 32-bit halves: no 64-bit division per digit */
+        uint32_t low = (uint32_t)(digits % 100000000u);
+        put_digits(d + precision - 8, low, 8);
+        put_digits(d, (uint32_t)(digits / 100000000u), precision - 8);
+    } else {
+        put_digits(d, (uint32_t)digits, precision);
     }
     int count = precision;
     while (count > 1 && d[count - 1] == '0')
