@@ -38,7 +38,7 @@ export BVHD_SHARED_BVH
 run: $(BUILD)/bvhd
 	$(BUILD)/bvhd serve --config config/bvhd.json
 
-.PHONY: run fuzz all test unit-test api-test e2e-test bench clean deps test-deps install uninstall FORCE
+.PHONY: run fuzz all test unit-test api-test e2e-test dtoa-long bench clean deps test-deps install uninstall FORCE
 .DEFAULT_GOAL := all
 # keep the objects of test binaries between runs
 .SECONDARY:
@@ -109,6 +109,11 @@ export UBSAN_OPTIONS := halt_on_error=1:print_stacktrace=1
 
 unit-test: test-deps $(UNIT_BINS) $(API_TEST_BINS)
 	@set -e; for t in $(UNIT_BINS) $(API_TEST_BINS); do echo "== $$t"; $$t; done
+
+# The number formatter against printf on 50 times the default run's values
+# (a few minutes; make unit-test runs the default).
+dtoa-long: test-deps $(BUILD)/san/tests/api/test_dtoa
+	BVHD_DTOA_SCALE=50 $(BUILD)/san/tests/api/test_dtoa
 
 e2e-test: test-deps $(BUILD)/san/bvhd
 	BVHD_BIN=$(abspath $(BUILD)/san/bvhd) node --test tests/e2e/

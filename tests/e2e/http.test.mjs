@@ -798,6 +798,27 @@ describe('bvhd serve: every route over HTTP', () => {
     assert.equal(second.bvhd_clips_loaded, (await getJson('/healthz')).clips);
   });
 
+  test('GET /metrics: the frame cache counters move with frame requests', async () => {
+    const scrape = async () => parseMetrics(await (await get('/metrics')).text());
+    const before = await scrape();
+    for (const family of ['hits_total', 'misses_total', 'evictions_total', 'bytes', 'limit_bytes', 'texts']) {
+      assert.equal(typeof before[`bvhd_frame_cache_${family}`], 'number', family);
+    }
+    assert.equal(before.bvhd_frame_cache_limit_bytes, 64 * 1024 * 1024); // frame_cache_mb default
+    const { frames } = await getJson('/clips/reach');
+    const frame = frames - 1;
+    const first = await getJson(`/clips/reach/frames/${frame}`);
+    const again = await getJson(`/clips/reach/frames/${frame}`); // now certainly cached
+    assert.deepEqual(again, first);
+    const after = await scrape();
+    const looks = (m) => m.bvhd_frame_cache_hits_total + m.bvhd_frame_cache_misses_total;
+    assert.ok(looks(after) >= looks(before) + 2);
+    assert.ok(after.bvhd_frame_cache_hits_total >= before.bvhd_frame_cache_hits_total + 1);
+    assert.ok(after.bvhd_frame_cache_texts >= 1);
+    assert.ok(after.bvhd_frame_cache_bytes > 0);
+    assert.ok(after.bvhd_frame_cache_bytes <= after.bvhd_frame_cache_limit_bytes);
+  });
+
   test('static files: MIME types, ETag with If-None-Match 304, Last-Modified', async () => {
     const files = [
       ['/', 'index.html', 'text/html; charset=utf-8'],
