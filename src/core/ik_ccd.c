@@ -17,6 +17,14 @@
  * short of the target with limits on, the rest of the iteration budget
  * goes to DLS (ik_dls.c), which turns every joint at once, started again
  * from the input pose.
+ *
+ * Cost: a sweep turns each pivot once, O(1) per turn (ik_turn_deferred:
+ * only the turned body and the end point move; ik_sweep_flush carries the
+ * sweep's turns down the chain once at its end), so a sweep is O(p), not
+ * O(p²). The turn between two directions is the half-vector quaternion
+ * (turn_between), with no trigonometry; an unlimited pivot's turn is undone
+ * by nothing and needs no saved state. The eager sweep it replaced stays
+ * (sweep_reference) for tests that compare the two.
  */
 #include "ik_internal.h"
 
@@ -25,13 +33,56 @@
 
 #include "quat.h"
 
+/* The least rotation carrying the direction of a (length la > 0) onto that
+ * of b (length lb > 0), without trigonometry: with the unit vectors f, u
+ * and the half vector h = (f + u) / |f + u|, which lies halfway between
+ * them, the turn by the angle θ from f to u about f × u is
+ *     q = (f × h, f · h),
+ * because f · h = cos(θ/2) and |f × h| = sin(θ/2). Accurate up to a near
+ * half turn; within about 0.01° of one (|f + u|² < 1e-8) h has no
+ * direction to speak of, and this returns false (nothing written). */
+static bool turn_between(double q[4], const double a[3], double la, const double b[3], double lb)
+{
+    double f[3], u[3], h[3];
+    vec3_scale(f, a, 1.0 / la);
+    vec3_scale(u, b, 1.0 / lb);
+    vec3_add(h, f, u);
+    double hh = vec3_dot(h, h);
+    if (!(hh >= 1e-8))
+        return false;
+    vec3_scale(h, h, 1.0 / sqrt(hh));
+    vec3_cross(q, f, h);
+    q[3] = vec3_dot(f, h);
+    return true;
+}
+
+/* What a sweep saves to undo a turn at pivot i: W_i, D_i and the end point
+ * (the rest is deferred, see ik_chain.sweeping). */
+typedef struct {
+    double rotation[4], turn[4], end[3];
+} turn_state;
+
+static void turn_save(const ik_chain *chain, int i, turn_state *s)
+{
+    quat_copy(s->rotation, chain->body_rotations + 4 * i);
+    quat_copy(s->turn, chain->sweep_turns + 4 * i);
+    vec3_copy(s->end, chain->points + 3 * chain->pivot_count);
+}
+
+static void turn_restore(ik_chain *chain, int i, const turn_state *s)
+{
+    quat_copy(chain->body_rotations + 4 * i, s->rotation);
+    quat_copy(chain->sweep_turns + 4 * i, s->turn);
+    vec3_copy(chain->points + 3 * chain->pivot_count, s->end);
+}
+
 /* Turn hinge pivot i (i > 0) about its axis to the angle, within its
  * range, that puts the end at the target's distance from pivot i - 1.
  * With v = end - Z_i split along the axis (a) and across it (c), and
  * u = Z_i - Z_{i-1}: |u + rot(θ) v|² = |u|² + |v|² + 2 u·a
  * + 2 (u·c cos θ + u·(axis × c) sin θ); of the two solutions (or the
  * nearest angle when the distance is out of reach) the one whose clamped
- * turn misses the distance least. Uses the sweep's scratch. */
+ * turn misses the distance least. In a sweep (deferred turns) or not. */
 static void match_distance(ik_chain *chain, int i, const double axis[3], const double target[3])
 {
     int p = chain->pivot_count;
@@ -54,8 +105,13 @@ static void match_distance(ik_chain *chain, int i, const double axis[3], const d
     double ratio = k / r < -1.0 ? -1.0 : k / r > 1.0 ? 1.0 : k / r;
     double phi = atan2(c, b), spread = acos(ratio);
     double wanted = vec3_length(to_target), best = INFINITY, best_angle = 0.0;
-    memcpy(saved_rotations, chain->body_rotations, (size_t)p * 4 * sizeof(double));
-    memcpy(saved_points, chain->points, (size_t)(p + 1) * 3 * sizeof(double));
+    turn_state state;
+    if (chain->sweeping) {
+        turn_save(chain, i, &state);
+    } else {
+        memcpy(saved_rotations, chain->body_rotations, (size_t)p * 4 * sizeof(double));
+        memcpy(saved_points, chain->points, (size_t)(p + 1) * 3 * sizeof(double));
+    }
     for (int side = 0; side < 2; side++) {
         double angle = side ? phi - spread : phi + spread, dq[4];
         quat_from_axis_angle(dq, axis, angle);
@@ -66,8 +122,12 @@ static void match_distance(ik_chain *chain, int i, const double axis[3], const d
             best = miss;
             best_angle = angle;
         }
-        memcpy(chain->body_rotations, saved_rotations, (size_t)p * 4 * sizeof(double));
-        memcpy(chain->points, saved_points, (size_t)(p + 1) * 3 * sizeof(double));
+        if (chain->sweeping) {
+            turn_restore(chain, i, &state);
+        } else {
+            memcpy(chain->body_rotations, saved_rotations, (size_t)p * 4 * sizeof(double));
+            memcpy(chain->points, saved_points, (size_t)(p + 1) * 3 * sizeof(double));
+        }
     }
     double dq[4];
     quat_from_axis_angle(dq, axis, best_angle);
@@ -75,7 +135,34 @@ static void match_distance(ik_chain *chain, int i, const double axis[3], const d
     ik_limit_pivot(chain, i);
 }
 
-void ik_ccd_sweep(ik_chain *chain, const double target[3])
+/* The turn of a hinge pivot (the chain's first, or any pivot when
+ * `nearest`) about its axis that brings pivot→end nearest to
+ * pivot→target: the turn between their parts across the axis. False when
+ * either part is zero. */
+static bool hinge_turn(double dq[4], const double axis[3], const double to_end[3],
+                       const double to_target[3], bool half_vector)
+{
+    double a[3], b[3], t[3];
+    vec3_scale(t, axis, vec3_dot(to_end, axis));
+    vec3_sub(a, to_end, t);
+    vec3_scale(t, axis, vec3_dot(to_target, axis));
+    vec3_sub(b, to_target, t);
+    double la = vec3_length(a), lb = vec3_length(b);
+    if (la < 1e-12 || lb < 1e-12)
+        return false;
+    /* a and b are across the axis, so their half-vector turn is about it;
+     * a near half turn has no half vector: about the axis by atan2 */
+    if (half_vector && turn_between(dq, a, la, b, lb))
+        return true;
+    double c[3];
+    vec3_cross(c, a, b);
+    quat_from_axis_angle(dq, axis, atan2(vec3_dot(c, axis), vec3_dot(a, b)));
+    return true;
+}
+
+/* The eager sweep: every turn carried along the rest of the chain at once
+ * (O(p) per turn), quat_from_to's turn. For tests (ik_ccd_use_reference). */
+static void sweep_reference(ik_chain *chain, const double target[3])
 {
     int p = chain->pivot_count;
     const double *end = chain->points + 3 * p;
@@ -94,38 +181,87 @@ void ik_ccd_sweep(ik_chain *chain, const double target[3])
         vec3_sub(to_end, end, pivot);
         vec3_sub(to_target, target, pivot);
         double le = vec3_length(to_end), lt = vec3_length(to_target);
+        if (le < 1e-12 || lt < 1e-12)
+            continue;
+        double axis[3];
+        if (i > 0 && ik_hinge_axis(chain, i, axis)) {
+            match_distance(chain, i, axis, target);
+            continue;
+        }
+        if (ik_hinge_axis(chain, i, axis)) {
+            if (!hinge_turn(dq, axis, to_end, to_target, false))
+                continue;
+        } else {
+            quat_from_to(dq, to_end, to_target);
+        }
+        ik_rotate_bodies(chain, i, dq);
+        ik_limit_pivot(chain, i);
+        if (limited && ik_end_error(chain, target) > error_before) {
+            memcpy(chain->body_rotations, saved_rotations, (size_t)p * 4 * sizeof(double));
+            memcpy(chain->points, saved_points, (size_t)(p + 1) * 3 * sizeof(double));
+        }
+    }
+}
+
+void ik_ccd_use_reference(ik_chain *chain, bool reference)
+{
+    chain->reference_sweep = reference;
+}
+
+void ik_ccd_sweep(ik_chain *chain, const double target[3])
+{
+    if (chain->reference_sweep) {
+        sweep_reference(chain, target);
+        return;
+    }
+    int p = chain->pivot_count;
+    const double *end = chain->points + 3 * p;
+    ik_sweep_begin(chain);
+    for (int i = p - 1; i >= 0; i--) {
+        /* pivots 0 .. i, bodies 0 .. i and the end are current here */
+        const double *pivot = chain->points + 3 * i;
+        double to_end[3], to_target[3], dq[4];
+        vec3_sub(to_end, end, pivot);
+        vec3_sub(to_target, target, pivot);
+        double le = vec3_length(to_end), lt = vec3_length(to_target);
         /* a zero-length arm or a target on the pivot gives no direction */
         if (le < 1e-12 || lt < 1e-12)
             continue;
+        if (chain->pivot_limit[i] == NULL) {
+            /* an unlimited pivot turns once per sweep: D_i = dq, and W_i
+             * waits for the flush too; the turn lays pivot→end along
+             * pivot→target, so the end is there, |pivot→end| away */
+            double *turn = chain->sweep_turns + 4 * i, *moved = chain->points + 3 * p;
+            if (!turn_between(turn, to_end, le, to_target, lt))
+                quat_from_to(turn, to_end, to_target);
+            vec3_scale(to_target, to_target, le / lt);
+            vec3_add(moved, pivot, to_target);
+            continue;
+        }
         double axis[3];
         if (i > 0 && ik_hinge_axis(chain, i, axis)) {
             /* the pivot above aims next: no undo, the distance is the aim */
             match_distance(chain, i, axis, target);
             continue;
         }
+        double error_before = ik_end_error(chain, target);
+        turn_state state;
+        turn_save(chain, i, &state);
         if (ik_hinge_axis(chain, i, axis)) {
             /* a hinge turns about its axis only: the best turn about it */
-            double a[3], b[3], t[3], c[3];
-            vec3_scale(t, axis, vec3_dot(to_end, axis));
-            vec3_sub(a, to_end, t);
-            vec3_scale(t, axis, vec3_dot(to_target, axis));
-            vec3_sub(b, to_target, t);
-            if (vec3_length(a) < 1e-12 || vec3_length(b) < 1e-12)
+            if (!hinge_turn(dq, axis, to_end, to_target, true))
                 continue;
-            vec3_cross(c, a, b);
-            quat_from_axis_angle(dq, axis, atan2(vec3_dot(c, axis), vec3_dot(a, b)));
-        } else {
+        } else if (!turn_between(dq, to_end, le, to_target, lt)) {
             quat_from_to(dq, to_end, to_target);
         }
-        ik_rotate_bodies(chain, i, dq);
+        ik_turn_deferred(chain, i, dq);
         ik_limit_pivot(chain, i);
         /* a turn its limit cut short can leave the end farther away than
          * before: then it is undone (without limits a turn never does) */
-        if (limited && ik_end_error(chain, target) > error_before) {
-            memcpy(chain->body_rotations, saved_rotations, (size_t)p * 4 * sizeof(double));
-            memcpy(chain->points, saved_points, (size_t)(p + 1) * 3 * sizeof(double));
-        }
+        if (ik_end_error(chain, target) > error_before)
+            turn_restore(chain, i, &state);
     }
+    ik_sweep_flush(chain);
 }
 
 void ik_solve_ccd(ik_chain *chain, const ik_options *options, const double target[3],

@@ -59,6 +59,7 @@ void ik_chain_free(ik_chain *chain)
     free(chain->body_rotations);
     free(chain->work);
     free(chain->pivot_limit);
+    free(chain->sweep_turns);
     free(chain);
 }
 
@@ -126,7 +127,8 @@ int ik_chain_new(const bvh_clip *clip, int start_joint, int end_joint, ik_chain 
     chain->body_rotations = malloc(p_max * 4 * sizeof(double));
     chain->work = malloc((p_max * 12 + 16) * sizeof(double));
     chain->pivot_limit = malloc(p_max * sizeof(ik_limit *));
-    if (!chain->path || !chain->joint_body || !chain->global_positions ||
+    chain->sweep_turns = malloc(p_max * 4 * sizeof(double));
+    if (!chain->sweep_turns || !chain->path || !chain->joint_body || !chain->global_positions ||
         !chain->global_orientations || !chain->pivot_joint || !chain->pivot_parent_frame ||
         !chain->pivot_child_frame || !chain->pivot_climbing || !chain->points ||
         !chain->points0 || !chain->link_lengths || !chain->body_rotations || !chain->work ||
@@ -260,6 +262,10 @@ void ik_rotate_bodies(ik_chain *chain, int i, const double dq[4])
 {
     int p = chain->pivot_count;
     const double *pivot = chain->points + 3 * i;
+    if (chain->sweeping) {
+        ik_turn_deferred(chain, i, dq);
+        return;
+    }
     for (int m = i; m < p; m++)
         quat_mul(chain->body_rotations + 4 * m, dq, chain->body_rotations + 4 * m);
     for (int m = i + 1; m <= p; m++) {
@@ -269,6 +275,36 @@ void ik_rotate_bodies(ik_chain *chain, int i, const double dq[4])
         quat_rotate(rel, dq, rel);
         vec3_add(z, pivot, rel);
     }
+}
+
+void ik_sweep_begin(ik_chain *chain)
+{
+    for (int i = 0; i < chain->pivot_count; i++)
+        quat_identity(chain->sweep_turns + 4 * i);
+    chain->sweeping = true;
+}
+
+void ik_sweep_flush(ik_chain *chain)
+{
+    int p = chain->pivot_count;
+    double carry[4]; /* D_0 · … · D_{m-1}, then · D_m */
+    quat_identity(carry);
+    for (int m = 0; m < p; m++) {
+        double *w = chain->body_rotations + 4 * m, link[3];
+        const double *turn = chain->sweep_turns + 4 * m;
+        if (chain->pivot_limit[m] != NULL) {
+            /* a limited pivot's turns went into W_m already */
+            quat_mul(w, carry, w);
+            quat_mul(carry, carry, turn);
+        } else {
+            quat_mul(carry, carry, turn);
+            quat_mul(w, carry, w);
+        }
+        vec3_sub(link, chain->points0 + 3 * (m + 1), chain->points0 + 3 * m);
+        quat_rotate(link, w, link);
+        vec3_add(chain->points + 3 * (m + 1), chain->points + 3 * m, link);
+    }
+    chain->sweeping = false;
 }
 
 void ik_points_from_rotations(ik_chain *chain)

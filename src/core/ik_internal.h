@@ -13,6 +13,7 @@
 #define BVHD_CORE_IK_INTERNAL_H
 
 #include "ik.h"
+#include "quat.h"
 
 struct ik_chain {
     const bvh_clip *clip;
@@ -37,11 +38,51 @@ struct ik_chain {
     double *body_rotations;      /* p × 4: W_i */
     double *work;                /* solver scratch: 12 × p doubles */
     const ik_limit **pivot_limit;/* p: the limit on each pivot's joint, or NULL */
+
+    /* A CCD sweep's deferred turns (ik_ccd.c). While `sweeping`, turning
+     * pivot i (ik_rotate_bodies) turns body i and the end point Z_p only and
+     * composes the turn into sweep_turns[i]: a sweep visits the pivots from
+     * the end to the base, so at pivot i the bodies before it, the points
+     * Z_0 .. Z_i and body i itself are current, and only the bodies after
+     * i (and Z_{i+1} .. Z_{p-1}) wait for ik_sweep_flush, which carries the
+     * turns along the chain once (O(p) per sweep instead of O(p) per turn).
+     * An unlimited pivot (no limit reads its body's rotation) turns once
+     * per sweep and leaves even W_i to the flush: only D_i and Z_p move. */
+    bool sweeping;
+    double *sweep_turns;         /* p × 4: D_i, the world turns at pivot i this sweep */
+    bool reference_sweep;        /* tests: the eager sweep (ik_ccd_use_reference) */
 };
 
+/* Start a sweep of deferred turns (every D_i = I), and end it: each body
+ * gets W_m = D_0 · … · D_{m-1} · W_m (W_m already holds D_m when pivot m
+ * has a limit, else D_m is put in too), and the points follow from the
+ * rotations, Z_{m+1} = Z_m + W_m·(Z0_{m+1} - Z0_m). */
+void ik_sweep_begin(ik_chain *chain);
+void ik_sweep_flush(ik_chain *chain);
+
+/* Tests: make CCD use the eager sweep (every turn carried along the rest of
+ * the chain at once, points rotated one by one, quat_from_to's turn), the
+ * implementation the deferred sweep replaced, to compare the two. */
+void ik_ccd_use_reference(ik_chain *chain, bool reference);
+
 /* Turn bodies i .. p-1 by the world rotation dq about Z_i: W_m = dq·W_m and
- * Z_m = Z_i + dq (Z_m - Z_i) for m > i. */
+ * Z_m = Z_i + dq (Z_m - Z_i) for m > i. In a sweep (chain->sweeping), only
+ * W_i and Z_p, the rest deferred to ik_sweep_flush. */
 void ik_rotate_bodies(ik_chain *chain, int i, const double dq[4]);
+
+/* The deferred turn of a sweep (see ik_chain.sweeping): W_i = dq·W_i,
+ * D_i = dq·D_i, Z_p = Z_i + dq (Z_p - Z_i). O(1). */
+static inline void ik_turn_deferred(ik_chain *chain, int i, const double dq[4])
+{
+    double *w = chain->body_rotations + 4 * i, *turn = chain->sweep_turns + 4 * i;
+    const double *pivot = chain->points + 3 * i;
+    double *end = chain->points + 3 * chain->pivot_count, rel[3];
+    quat_mul(w, dq, w);
+    quat_mul(turn, dq, turn);
+    vec3_sub(rel, end, pivot);
+    quat_rotate(rel, dq, rel);
+    vec3_add(end, pivot, rel);
+}
 
 /* Recompute Z_1 .. Z_p from the body rotations: Z_{i+1} = Z_i + W_i·(Z0_{i+1} - Z0_i). */
 void ik_points_from_rotations(ik_chain *chain);

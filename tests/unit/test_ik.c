@@ -452,9 +452,9 @@ static void fixture_set_rest(fixture *f)
 
 static void fixture_set_frame(fixture *f, int frame)
 {
-    size_t base = (size_t)frame * (size_t)f->joint_count;
-    fixture_set_input(f, f->clip->local_rotations + 4 * base,
-                      f->clip->local_translations + 3 * base);
+    /* through the scratch pose: fixture_set_input copies into in_rot / in_tr */
+    assert_int_equal(bvh_clip_frame_pose(f->clip, frame, f->work_rot, f->work_pos), 0);
+    fixture_set_input(f, f->work_rot, f->work_pos);
 }
 
 static void fixture_set_random_frame(fixture *f, uint64_t *rng)
@@ -1578,10 +1578,7 @@ static void test_unreachable_target_matches_numerical_optimum(void **state)
         for (int pose = 0; pose < POSES; pose++) {
             /* a clip frame, or for TWO_LEGS random local rotations */
             int frame = (int)((uint64_t)pose * (uint64_t)clip->frame_count / POSES);
-            memcpy(rot, clip->local_rotations + (size_t)frame * (size_t)joints * 4,
-                   (size_t)joints * 4 * sizeof(double));
-            memcpy(tr, clip->local_translations + (size_t)frame * (size_t)joints * 3,
-                   (size_t)joints * 3 * sizeof(double));
+            assert_int_equal(bvh_clip_frame_pose(clip, frame, rot, tr), 0);
             if (oc->file == NULL)
                 for (int j = 0; j < joints; j++)
                     if (bvh_joint_rotates_fully(&clip->joints[j]))
@@ -1966,7 +1963,8 @@ static void test_limits_hold_when_input_already_reaches(void **state)
         /* a frame where some pivot is past the max-angle limit */
         int frame = -1;
         for (int fr = 0; fr < f.clip->frame_count && frame < 0; fr++) {
-            const double *rot = f.clip->local_rotations + (size_t)fr * (size_t)f.joint_count * 4;
+            const double *rot = f.work_rot;
+            assert_int_equal(bvh_clip_frame_pose(f.clip, fr, f.work_rot, f.work_pos), 0);
             for (int i = 0; i + 1 < f.point_count; i++)
                 if (rotation_angle_deg(rot + 4 * f.points[i]) > LIMIT_MAX_ANGLE_DEG + 1.0)
                     frame = fr;

@@ -1,0 +1,254 @@
+/* test_ik_ccd.c - CCD's deferred sweep (src/core/ik_ccd.c, ik_chain.c's
+ * ik_sweep_begin / ik_sweep_flush) against the eager sweep it replaced.
+ *
+ * The deferred sweep turns only the pivot's body and the end point and
+ * carries each sweep's turns down the chain once at its end, with the
+ * half-vector turn instead of quat_from_to's; the eager one (kept behind
+ * ik_ccd_use_reference) carries every turn along the chain at once. They
+ * are the same algorithm in a different order of floating-point operations,
+ * so on every humanoid clip of the shared corpus, on limb, spine and
+ * foot-to-hand (climbing) chains, without limits and with the human limits
+ * (hinges, reference frames, the DLS handover), both must give the same
+ * solve: the same iterations and outcome, end effectors and every output
+ * rotation within a hair of each other.
+ *
+ * Joint names: by humanoid bone (humanoid.h), so every mapped rig takes
+ * part. Angles in degrees, quaternions [x, y, z, w].
+ */
+#include "support.h"
+
+#include <stdbool.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "core/fk.h"
+#include "core/humanoid.h"
+#include "core/ik.h"
+#include "core/ik_human.h"
+#include "core/ik_internal.h"
+#include "core/quat.h"
+
+enum { TARGETS_PER_CHAIN = 12, MAX_ITERATIONS = 200 };
+
+static const int chain_bones[][2] = {
+    {HUMANOID_LEFT_UPPER_LEG, HUMANOID_LEFT_FOOT},
+    {HUMANOID_RIGHT_UPPER_ARM, HUMANOID_RIGHT_HAND},
+    {HUMANOID_LEFT_SHOULDER, HUMANOID_LEFT_HAND},
+    {HUMANOID_SPINE, HUMANOID_HEAD},
+    {HUMANOID_LEFT_FOOT, HUMANOID_RIGHT_HAND}, /* climbs through the hips */
+};
+enum { CHAIN_COUNT = sizeof chain_bones / sizeof chain_bones[0] };
+
+typedef struct {
+    /* without limits: the same solve, a hair apart */
+    int free_solves, free_reached, iteration_mismatches;
+    double worst_end;      /* end effectors apart, × chain length */
+    double worst_angle;    /* largest angle between two output rotations, degrees */
+    /* with limits: a limited turn is undone when it leaves the end farther
+     * away, and a turn its limit cancels leaves the error equal up to
+     * rounding, so that choice (and with it the twist along the chain,
+     * which moves no point of it) may go either way: the same outcomes */
+    int limited_solves, limited_reached[2], outcome_mismatches;
+    double worst_reached_end;   /* reached on both: end effectors apart, × tolerance */
+    double unreached_error[2];  /* summed over solves neither reached, × chain length */
+} comparison;
+
+/* Angle between two rotations, degrees: of d = a⁻¹·b, 2·atan2(|d.xyz|, |d.w|)
+ * (accurate for tiny angles, where acos of a dot product is not). */
+static double rotation_angle_deg(const double a[4], const double b[4])
+{
+    double inverse[4], d[4];
+    quat_conjugate(inverse, a);
+    quat_mul(d, inverse, b);
+    return 2.0 * atan2(vec3_length(d), fabs(d[3])) * BVHD_RAD_TO_DEG;
+}
+
+static int compare_clip(const bvh_clip *clip, const char *name, void *context)
+{
+    comparison *total = context;
+    humanoid_map map;
+    humanoid_rest rest;
+    if (humanoid_map_build(clip, NULL, 0, &map, NULL) || !map.humanoid ||
+        humanoid_rest_build(clip, &map, NULL, &rest, NULL))
+        return 0;
+    size_t n = (size_t)clip->joint_count;
+    double *block = malloc(n * (4 + 3 + 2 * (4 + 3) + 3 + 4 + 3 + 4) * sizeof(double));
+    ik_limit *limits = malloc(n * sizeof *limits);
+    assert_non_null(block);
+    assert_non_null(limits);
+    double *in_r = block, *in_t = in_r + 4 * n;
+    double *out_r[2] = {in_t + 3 * n, in_t + 10 * n}, *out_t[2] = {in_t + 7 * n, in_t + 14 * n};
+    double *pos = in_t + 17 * n, *ori = pos + 3 * n, *pos2 = ori + 4 * n, *ori2 = pos2 + 3 * n;
+    int limit_count = 0;
+    for (int j = 0; j < clip->joint_count; j++)
+        if (ik_human_limit(&map, &rest, j, &limits[limit_count]))
+            limit_count++;
+    uint64_t seed = UINT64_C(0x5eed12) ^ (uint64_t)clip->joint_count;
+    int failures = 0;
+    for (int c = 0; c < CHAIN_COUNT; c++) {
+        int start = map.joint[chain_bones[c][0]], end = map.joint[chain_bones[c][1]];
+        ik_chain *chain[2];
+        if (start < 0 || end < 0 || ik_chain_new(clip, start, end, &chain[0], NULL))
+            continue;
+        assert_int_equal(ik_chain_new(clip, start, end, &chain[1], NULL), 0);
+        ik_ccd_use_reference(chain[1], true);
+        for (int t = 0; t < TARGETS_PER_CHAIN; t++) {
+            int frame = (int)(support_random_unit(&seed) * clip->frame_count);
+            assert_int_equal(bvh_clip_frame_pose(clip, frame, in_r, in_t), 0);
+            fk_pose(clip, in_r, in_t, pos, ori);
+            /* a target within 0.9 of the path's reach from the start */
+            int count;
+            const int *path = ik_chain_joints(chain[0], &count);
+            double reach = 0.0, direction[3], target[3];
+            for (int k = 0; k + 1 < count; k++)
+                reach += vec3_distance(pos + 3 * path[k], pos + 3 * path[k + 1]);
+            do {
+                for (int k = 0; k < 3; k++)
+                    direction[k] = support_random_range(&seed, -1.0, 1.0);
+            } while (vec3_dot(direction, direction) > 1.0);
+            vec3_scale(direction, direction, 0.9 * reach);
+            vec3_add(target, pos + 3 * start, direction);
+            for (int limited = 0; limited < 2; limited++) {
+                ik_options options = {.solver = IK_CCD, .max_iterations = MAX_ITERATIONS,
+                                      .limits = limited ? limits : NULL,
+                                      .limit_count = limited ? limit_count : 0};
+                ik_result result[2];
+                for (int s = 0; s < 2; s++) {
+                    memset(&result[s], 0, sizeof result[s]);
+                    assert_int_equal(ik_solve(chain[s], &options, in_r, in_t, target, out_r[s],
+                                              out_t[s], &result[s], NULL), 0);
+                }
+                double length = ik_chain_length(chain[0]);
+                fk_pose(clip, out_r[0], out_t[0], pos, ori);
+                fk_pose(clip, out_r[1], out_t[1], pos2, ori2);
+                double end_apart = vec3_distance(pos + 3 * end, pos2 + 3 * end);
+                double angle = 0.0;
+                for (size_t j = 0; j < n; j++) {
+                    double a = rotation_angle_deg(out_r[0] + 4 * j, out_r[1] + 4 * j);
+                    angle = a > angle ? a : angle;
+                }
+                bool bad;
+                if (!limited) {
+                    total->free_solves++;
+                    total->free_reached += result[0].reached;
+                    /* one more or one less iteration where the stall test
+                     * (error change <= 1e-14 L) is on its edge */
+                    int extra = abs(result[0].iterations - result[1].iterations);
+                    total->iteration_mismatches += extra != 0;
+                    if (end_apart / length > total->worst_end)
+                        total->worst_end = end_apart / length;
+                    if (angle > total->worst_angle)
+                        total->worst_angle = angle;
+                    bad = extra > 1 || result[0].reached != result[1].reached ||
+                          end_apart > 1e-9 * length || angle > (extra ? 1e-4 : 1e-6);
+                } else {
+                    total->limited_solves++;
+                    total->limited_reached[0] += result[0].reached;
+                    total->limited_reached[1] += result[1].reached;
+                    total->outcome_mismatches += result[0].reached != result[1].reached;
+                    if (result[0].reached && result[1].reached &&
+                        end_apart / result[0].tolerance > total->worst_reached_end)
+                        total->worst_reached_end = end_apart / result[0].tolerance;
+                    if (!result[0].reached && !result[1].reached)
+                        for (int s = 0; s < 2; s++)
+                            total->unreached_error[s] += result[s].error / length;
+                    /* both within tolerance of the target: within 2 × of each other */
+                    bad = result[0].reached && result[1].reached &&
+                          end_apart > 2.0 * result[0].tolerance;
+                }
+                if (bad) {
+                    print_message("%s %s..%s %s: deferred %d iterations, error %.17g; eager %d, "
+                                  "%.17g; ends %.3g L apart, rotations %.3g deg apart\n",
+                                  name, clip->joints[start].name, clip->joints[end].name,
+                                  limited ? "human limits" : "no limits", result[0].iterations,
+                                  result[0].error, result[1].iterations, result[1].error,
+                                  end_apart / length, angle);
+                    failures++;
+                }
+            }
+        }
+        ik_chain_free(chain[0]);
+        ik_chain_free(chain[1]);
+    }
+    free(block);
+    free(limits);
+    return failures;
+}
+
+static void test_deferred_sweep_matches_eager_sweep(void **state)
+{
+    (void)state;
+    comparison total = {0};
+    int failures = support_each_shared_clip(compare_clip, &total);
+    if (failures < 0)
+        skip();
+    print_message("deferred vs eager CCD sweep, no limits: %d solves, %d reached, %d off by one "
+                  "iteration; worst: ends %.3g L apart, rotations %.3g deg apart\n",
+                  total.free_solves, total.free_reached, total.iteration_mismatches,
+                  total.worst_end, total.worst_angle);
+    print_message("deferred vs eager CCD sweep, human limits: %d solves, reached %d vs %d (%d "
+                  "outcomes differ); reached by both: ends at most %.3g x tolerance apart; "
+                  "reached by neither: mean error %.4g L vs %.4g L\n",
+                  total.limited_solves, total.limited_reached[0], total.limited_reached[1],
+                  total.outcome_mismatches, total.worst_reached_end,
+                  total.unreached_error[0] / (total.limited_solves - total.limited_reached[0]),
+                  total.unreached_error[1] / (total.limited_solves - total.limited_reached[1]));
+    assert_true(total.free_solves > 0 && total.limited_solves > 0);
+    assert_int_equal(failures, 0);
+    /* the stall test's edge is rare; so is a limited outcome that flips */
+    assert_true(total.iteration_mismatches * 100 <= total.free_solves);
+    assert_true(total.limited_reached[0] >= total.limited_reached[1] - total.limited_solves / 100);
+}
+
+/* The half-vector turn for tiny angles, wide ones, near and at a half
+ * turn: a one-link chain (a root and its End Site, one unit along +Y)
+ * turned toward a target on its sphere at a chosen angle from +Y about Z.
+ * One sweep must lay the link on the target, by the least rotation: about
+ * +Z by that angle (at exactly a half turn, any half turn). */
+static void test_turn_at_extreme_angles(void **state)
+{
+    (void)state;
+    bvh_clip *clip = support_parse_text(
+        "HIERARCHY\nROOT A\n{\nOFFSET 0 0 0\nCHANNELS 6 Xposition Yposition Zposition "
+        "Zrotation Xrotation Yrotation\nEnd Site\n{\nOFFSET 0 1 0\n}\n}\nMOTION\nFrames: 1\n"
+        "Frame Time: 0.1\n0 0 0 0 0 0\n");
+    ik_chain *chain;
+    assert_int_equal(ik_chain_new(clip, 0, 1, &chain, NULL), 0);
+    double in_r[8], in_t[6], out_r[8], out_t[6], pos[6], ori[8];
+    assert_int_equal(bvh_clip_frame_pose(clip, 0, in_r, in_t), 0);
+    const double angles_deg[] = {1e-9, 1e-4, 30.0, 90.0, 150.0, 179.9, 179.99, 179.999999, 180.0};
+    for (size_t a = 0; a < sizeof angles_deg / sizeof angles_deg[0]; a++) {
+        double angle = angles_deg[a] * BVHD_DEG_TO_RAD;
+        double target[3] = {-sin(angle), cos(angle), 0.0};
+        ik_options options = {.solver = IK_CCD, .max_iterations = 1, .tolerance = 1e-12};
+        ik_result result = {0};
+        assert_int_equal(ik_solve(chain, &options, in_r, in_t, target, out_r, out_t, &result,
+                                  NULL), 0);
+        fk_pose(clip, out_r, out_t, pos, ori);
+        if (!result.reached || vec3_distance(pos + 3, target) > 1e-12)
+            fail_msg("target %.9g deg off the link: the end is %.3g away after one sweep",
+                     angles_deg[a], vec3_distance(pos + 3, target));
+        double norm = sqrt(vec3_dot(out_r, out_r) + out_r[3] * out_r[3]);
+        assert_near(norm, 1.0, 1e-14);
+        if (angles_deg[a] < 180.0) {
+            double z[3] = {0.0, 0.0, 1.0}, least[4];
+            quat_from_axis_angle(least, z, angle);
+            double apart = rotation_angle_deg(out_r, least);
+            if (apart > 1e-9)
+                fail_msg("target %.9g deg off the link: the turn is %.3g deg from the least "
+                         "rotation", angles_deg[a], apart);
+        }
+    }
+    ik_chain_free(chain);
+    bvh_clip_free(clip);
+}
+
+int main(void)
+{
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test(test_deferred_sweep_matches_eager_sweep),
+        cmocka_unit_test(test_turn_at_extreme_angles),
+    };
+    return cmocka_run_group_tests(tests, NULL, NULL);
+}
