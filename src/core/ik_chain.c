@@ -6,7 +6,6 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "fk.h"
 #include "quat.h"
 
 /* ======================================================================
@@ -51,6 +50,8 @@ void ik_chain_free(ik_chain *chain)
     free(chain->pivot_child_frame);
     free(chain->pivot_climbing);
     free(chain->joint_body);
+    free(chain->local_joints);
+    free(chain->changed_joints);
     free(chain->global_positions);
     free(chain->global_orientations);
     free(chain->points);
@@ -60,6 +61,7 @@ void ik_chain_free(ik_chain *chain)
     free(chain->work);
     free(chain->pivot_limit);
     free(chain->sweep_turns);
+    free(chain->links0);
     free(chain);
 }
 
@@ -128,7 +130,8 @@ int ik_chain_new(const bvh_clip *clip, int start_joint, int end_joint, ik_chain 
     chain->work = malloc((p_max * 12 + 16) * sizeof(double));
     chain->pivot_limit = malloc(p_max * sizeof(ik_limit *));
     chain->sweep_turns = malloc(p_max * 4 * sizeof(double));
-    if (!chain->sweep_turns || !chain->path || !chain->joint_body || !chain->global_positions ||
+    chain->links0 = malloc(p_max * 3 * sizeof(double));
+    if (!chain->sweep_turns || !chain->links0 || !chain->path || !chain->joint_body || !chain->global_positions ||
         !chain->global_orientations || !chain->pivot_joint || !chain->pivot_parent_frame ||
         !chain->pivot_child_frame || !chain->pivot_climbing || !chain->points ||
         !chain->points0 || !chain->link_lengths || !chain->body_rotations || !chain->work ||
@@ -234,6 +237,33 @@ int ik_chain_new(const bvh_clip *clip, int start_joint, int end_joint, ik_chain 
         chain->joint_body[j] = parent < 0 ? -1 : chain->joint_body[parent];
     }
     free(segment_body);
+
+    /* the chain-local state: what a solve reads (the path, the turning
+     * point's ancestors; every pivot frame and the root are among them)
+     * and what it may change (a joint on another body than its parent).
+     * Any other joint hangs on its parent's body, so its local rotation
+     * (W Q_parent)⁻¹ (W Q_joint) is the input's. */
+    chain->local_joints = malloc((size_t)joints * sizeof(int));
+    chain->changed_joints = malloc((size_t)joints * sizeof(int));
+    bool *needed = calloc((size_t)joints, sizeof *needed);
+    if (!chain->local_joints || !chain->changed_joints || !needed) {
+        free(needed);
+        ik_chain_free(chain);
+        return bvhd_error_set(err, BVHD_E_NOMEM, 0, 0, "out of memory");
+    }
+    for (int k = 0; k < n; k++)
+        needed[chain->path[k]] = true;
+    for (int j = clip->joints[turn_joint].parent; j >= 0; j = clip->joints[j].parent)
+        needed[j] = true;
+    for (int j = 0; j < joints; j++) {
+        if (needed[j])
+            chain->local_joints[chain->local_count++] = j;
+        int parent = clip->joints[j].parent;
+        int parent_body = parent < 0 ? -1 : chain->joint_body[parent];
+        if (chain->joint_body[j] != parent_body)
+            chain->changed_joints[chain->changed_count++] = j;
+    }
+    free(needed);
     *chain_out = chain;
     return 0;
 }
@@ -287,21 +317,21 @@ void ik_sweep_begin(ik_chain *chain)
 void ik_sweep_flush(ik_chain *chain)
 {
     int p = chain->pivot_count;
-    double carry[4]; /* D_0 · … · D_{m-1}, then · D_m */
-    quat_identity(carry);
+    double carry[4]; /* D_0 · … · D_m */
+    quat_copy(carry, chain->sweep_turns);
     for (int m = 0; m < p; m++) {
         double *w = chain->body_rotations + 4 * m, link[3];
-        const double *turn = chain->sweep_turns + 4 * m;
-        if (chain->pivot_limit[m] != NULL) {
+        if (chain->pivot_limit[m] == NULL) {
+            if (m > 0)
+                quat_mul(carry, carry, chain->sweep_turns + 4 * m);
+            quat_mul(w, carry, w);
+        } else if (m > 0) {
             /* a limited pivot's turns went into W_m already */
             quat_mul(w, carry, w);
-            quat_mul(carry, carry, turn);
-        } else {
-            quat_mul(carry, carry, turn);
-            quat_mul(w, carry, w);
+            if (m + 1 < p)
+                quat_mul(carry, carry, chain->sweep_turns + 4 * m);
         }
-        vec3_sub(link, chain->points0 + 3 * (m + 1), chain->points0 + 3 * m);
-        quat_rotate(link, w, link);
+        quat_rotate(link, w, chain->links0 + 3 * m);
         vec3_add(chain->points + 3 * (m + 1), chain->points + 3 * m, link);
     }
     chain->sweeping = false;
@@ -311,8 +341,7 @@ void ik_points_from_rotations(ik_chain *chain)
 {
     for (int i = 0; i < chain->pivot_count; i++) {
         double link[3];
-        vec3_sub(link, chain->points0 + 3 * (i + 1), chain->points0 + 3 * i);
-        quat_rotate(link, chain->body_rotations + 4 * i, link);
+        quat_rotate(link, chain->body_rotations + 4 * i, chain->links0 + 3 * i);
         vec3_add(chain->points + 3 * (i + 1), chain->points + 3 * i, link);
     }
 }
@@ -663,9 +692,23 @@ int ik_solve(ik_chain *chain, const ik_options *options, const double *in_rotati
     if (!isfinite(options->tolerance) || !isfinite(options->damping) || options->damping < 0.0)
         return bvhd_error_set(err, BVHD_E_ARGUMENT, 0, 0, "tolerance and damping must be finite");
 
-    /* the input pose and the chain's points in it */
-    fk_pose(clip, in_rotations, in_translations, chain->global_positions,
-            chain->global_orientations);
+    /* the input pose and the chain's points in it: FK of the chain-local
+     * joints only (fk_pose's step, parents first) */
+    for (int k = 0; k < chain->local_count; k++) {
+        int j = chain->local_joints[k], parent = clip->joints[j].parent;
+        double *position = chain->global_positions + 3 * j;
+        double *orientation = chain->global_orientations + 4 * j;
+        if (parent < 0) {
+            vec3_copy(position, in_translations + 3 * j);
+            quat_copy(orientation, in_rotations + 4 * j);
+        } else {
+            const double *parent_q = chain->global_orientations + 4 * parent;
+            double rotated[3];
+            quat_rotate(rotated, parent_q, in_translations + 3 * j);
+            vec3_add(position, chain->global_positions + 3 * parent, rotated);
+            quat_mul(orientation, parent_q, in_rotations + 4 * j);
+        }
+    }
     chain->length = 0.0;
     for (int k = 0; k + 1 < chain->path_count; k++)
         chain->length += vec3_distance(chain->global_positions + 3 * chain->path[k + 1],
@@ -677,7 +720,8 @@ int ik_solve(ik_chain *chain, const ik_options *options, const double *in_rotati
               chain->global_positions + 3 * chain->path[chain->path_count - 1]);
     memcpy(chain->points, chain->points0, (size_t)(p + 1) * 3 * sizeof(double));
     for (int i = 0; i < p; i++) {
-        chain->link_lengths[i] = vec3_distance(chain->points0 + 3 * (i + 1), chain->points0 + 3 * i);
+        vec3_sub(chain->links0 + 3 * i, chain->points0 + 3 * (i + 1), chain->points0 + 3 * i);
+        chain->link_lengths[i] = vec3_length(chain->links0 + 3 * i);
         quat_identity(chain->body_rotations + 4 * i);
         chain->pivot_limit[i] = NULL;
     }
@@ -720,10 +764,20 @@ int ik_solve(ik_chain *chain, const ik_options *options, const double *in_rotati
         break;
     }
 
-    /* back to a pose: every frame turned by its body, local rotations
+    /* back to a pose: a joint on its parent's body keeps its local rotation
+     * (normalised, as every output rotation is); the changed joints'
+     * frames are turned by their bodies and their local rotations
      * re-expressed from the new world frames, roots moved with their body */
     memcpy(out_translations, in_translations, (size_t)joints * 3 * sizeof(double));
+    memcpy(out_rotations, in_rotations, (size_t)joints * 4 * sizeof(double));
     for (int j = 0; j < joints; j++) {
+        double *q = out_rotations + 4 * j;
+        double norm2 = q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3];
+        if (fabs(norm2 - 1.0) > 1e-15)
+            quat_normalize(q, q);
+    }
+    for (int k = 0; k < chain->changed_count; k++) {
+        int j = chain->changed_joints[k];
         double qj[4];
         ik_frame_world(chain, j, qj);
         int parent = clip->joints[j].parent;
@@ -745,7 +799,8 @@ int ik_solve(ik_chain *chain, const ik_options *options, const double *in_rotati
         }
     }
     /* a moved root must have channels that can carry the move */
-    for (int j = 0; j < joints; j++) {
+    for (int k = 0; k < chain->changed_count; k++) {
+        int j = chain->changed_joints[k];
         if (clip->joints[j].parent >= 0 || chain->joint_body[j] < 0)
             continue;
         int axes = 0;

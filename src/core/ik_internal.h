@@ -27,14 +27,19 @@ struct ik_chain {
     int *pivot_child_frame;
     bool *pivot_climbing;    /* true: the parent frame is on the moving side (climbing part) */
     int *joint_body;         /* body of each joint's frame, -1 fixed */
+    int local_count;         /* joints the solve reads: the path and the turning point's */
+    int *local_joints;       /* ancestors, in clip order (parents first); FK runs on these only */
+    int changed_count;       /* joints whose local rotation a solve may change: those whose */
+    int *changed_joints;     /* frame is on another body than their parent's (roots: than -1) */
     double length;           /* path length in the input pose */
 
     /* per-solve scratch, sized at ik_chain_new */
-    double *global_positions;    /* joint_count × 3, FK of the input pose */
-    double *global_orientations; /* joint_count × 4 */
+    double *global_positions;    /* joint_count × 3, FK of the input pose (local_joints only) */
+    double *global_orientations; /* joint_count × 4 (local_joints only) */
     double *points;              /* (p + 1) × 3: Z, current */
     double *points0;             /* (p + 1) × 3: Z0, input pose */
     double *link_lengths;        /* p: |Z0_{i+1} - Z0_i| */
+    double *links0;              /* p × 3: Z0_{i+1} - Z0_i */
     double *body_rotations;      /* p × 4: W_i */
     double *work;                /* solver scratch: 12 × p doubles */
     const ik_limit **pivot_limit;/* p: the limit on each pivot's joint, or NULL */
