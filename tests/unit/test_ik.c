@@ -452,8 +452,9 @@ static void fixture_set_rest(fixture *f)
 
 static void fixture_set_frame(fixture *f, int frame)
 {
-    assert_int_equal(bvh_clip_frame_pose(f->clip, frame, f->in_rot, f->in_tr), 0);
-    fixture_set_input(f, f->in_rot, f->in_tr);
+    /* through the scratch pose: fixture_set_input copies into in_rot / in_tr */
+    assert_int_equal(bvh_clip_frame_pose(f->clip, frame, f->work_rot, f->work_pos), 0);
+    fixture_set_input(f, f->work_rot, f->work_pos);
 }
 
 static void fixture_set_random_frame(fixture *f, uint64_t *rng)
@@ -1962,8 +1963,8 @@ static void test_limits_hold_when_input_already_reaches(void **state)
         /* a frame where some pivot is past the max-angle limit */
         int frame = -1;
         for (int fr = 0; fr < f.clip->frame_count && frame < 0; fr++) {
-            const double *rot = f.in_rot;
-            assert_int_equal(bvh_clip_frame_pose(f.clip, fr, f.in_rot, f.in_tr), 0);
+            const double *rot = f.work_rot;
+            assert_int_equal(bvh_clip_frame_pose(f.clip, fr, f.work_rot, f.work_pos), 0);
             for (int i = 0; i + 1 < f.point_count; i++)
                 if (rotation_angle_deg(rot + 4 * f.points[i]) > LIMIT_MAX_ANGLE_DEG + 1.0)
                     frame = fr;
