@@ -2,6 +2,7 @@
 #include "api/encode.h"
 
 #include "core/humanoid.h"
+#include "core/rig.h"
 #include "core/sample.h"
 
 json_t *api_vectors_new(const double *values, int count, int width)
@@ -60,10 +61,10 @@ json_t *api_info_new(const bvh_clip *clip, const char *name)
             joints = NULL;
         }
     humanoid_map map;
-    json_t *humanoid = humanoid_map_build(clip, NULL, 0, &map, NULL) == 0
-                           ? api_humanoid_new(clip, &map)
-                           : json_null();
-    return json_pack("{s:s, s:i, s:f, s:f, s:f, s:f, s:o, s:o, s:o}",
+    bool mapped = humanoid_map_build(clip, NULL, 0, &map, NULL) == 0;
+    json_t *humanoid = mapped ? api_humanoid_new(clip, &map) : json_null();
+    int body = rig_body_root(clip, mapped ? &map : NULL);
+    return json_pack("{s:s, s:i, s:f, s:f, s:f, s:f, s:o, s:o, s:o, s:s}",
                      "name", name,
                      "frames", clip->frame_count,
                      "frame_time", clip->frame_time_s,
@@ -72,7 +73,8 @@ json_t *api_info_new(const bvh_clip *clip, const char *name)
                      "height", bvh_clip_height(clip),
                      "warnings", warnings,
                      "joints", joints,
-                     "humanoid", humanoid);
+                     "humanoid", humanoid,
+                     "body", clip->joints[body].name);
 }
 
 json_t *api_humanoid_new(const bvh_clip *clip, const humanoid_map *map)

@@ -17,6 +17,7 @@
 #include "core/humanoid.h"
 #include "core/ik_human.h"
 #include "core/quat.h"
+#include "core/rig.h"
 #include "core/sample.h"
 
 const char *ik_space_name(ik_space space)
@@ -56,6 +57,10 @@ struct ik_plan {
     ik_limits_mode applied;      /* what the limits are */
     double target[3];
     ik_space space;
+    /* space root: the body root (rig_body_root) and the joints from the
+     * clip's root down to it, root first */
+    int *body_path;
+    int body_path_count;
     /* the default pole (human limbs, two_bone without a pole) */
     bool default_pole;
     int pole_start;              /* the chain's base joint */
@@ -107,6 +112,26 @@ static int plan_human(ik_plan *plan, bvhd_error *err)
         if (!(plan->pole_distance > 0.0))
             plan->pole_distance = 1.0;
     }
+    return 0;
+}
+
+/* The path from the clip's root to its body root, for space root. */
+static int plan_body_path(ik_plan *plan, bvhd_error *err)
+{
+    const bvh_clip *clip = plan->clip;
+    humanoid_map map;
+    bvhd_error quiet = {0};
+    bool mapped = humanoid_map_build(clip, NULL, 0, &map, &quiet) == 0;
+    int body = rig_body_root(clip, mapped ? &map : NULL);
+    int depth = 0;
+    for (int j = body; j >= 0 && depth <= clip->joint_count; j = clip->joints[j].parent)
+        depth++;
+    plan->body_path = malloc((size_t)depth * sizeof *plan->body_path);
+    if (plan->body_path == NULL)
+        return bvhd_error_set(err, BVHD_E_NOMEM, 0, 0, "out of memory");
+    plan->body_path_count = depth;
+    for (int j = body, k = depth - 1; j >= 0 && k >= 0; j = clip->joints[j].parent, k--)
+        plan->body_path[k] = j;
     return 0;
 }
 
@@ -170,6 +195,8 @@ int ik_plan_new(const bvh_clip *clip, const ik_goal *goal, ik_plan **plan_out, b
     if (goal->limits_mode == IK_LIMITS_EXPLICIT)
         plan->applied = named_count > 0 ? IK_LIMITS_EXPLICIT : IK_LIMITS_NONE;
     int rc = ik_chain_new(clip, start, end, &plan->chain, err);
+    if (rc == 0 && goal->space == IK_SPACE_ROOT)
+        rc = plan_body_path(plan, err);
     if (rc == 0 && goal->limits_mode == IK_LIMITS_HUMAN)
         rc = plan_human(plan, err);
     if (rc) {
@@ -185,6 +212,7 @@ void ik_plan_free(ik_plan *plan)
     if (plan == NULL)
         return;
     ik_chain_free(plan->chain);
+    free(plan->body_path);
     free(plan->fk_positions);
     free(plan->fk_orientations);
     free(plan);
@@ -221,10 +249,21 @@ int ik_plan_solve(ik_plan *plan, const bvh_clip *clip, const double *in_rotation
                               "the IK chain was built on another clip; resolve the goal again");
     double world[3];
     if (plan->space == IK_SPACE_ROOT) {
-        /* the root has no parent: its local transform is its global one */
+        /* the body root's global transform in the input pose, composed
+         * down its path (P_k = P_parent + Q_parent · t_k, Q_k = Q_parent · R_k;
+         * the clip's root has no parent: its local transform is its global one) */
+        double position[3] = {0.0, 0.0, 0.0}, orientation[4] = {0.0, 0.0, 0.0, 1.0};
+        for (int k = 0; k < plan->body_path_count; k++) {
+            int joint = plan->body_path[k];
+            double step[3], turned_q[4];
+            quat_rotate(step, orientation, in_translations + 3 * joint);
+            vec3_add(position, position, step);
+            quat_mul(turned_q, orientation, in_rotations + 4 * joint);
+            memcpy(orientation, turned_q, sizeof orientation);
+        }
         double turned[3];
-        quat_rotate(turned, in_rotations, plan->target);
-        vec3_add(world, in_translations, turned);
+        quat_rotate(turned, orientation, plan->target);
+        vec3_add(world, position, turned);
     } else {
         vec3_copy(world, plan->target);
     }

@@ -29,9 +29,12 @@
 
 enum { IK_NAME_MAX = 128, IK_MAX_LIMITS = 64 };
 
-/* Where the target is given: world space, or the root joint's frame at
- * the solved time (P_root + Q_root · target), so that on a playing clip it
- * travels with the character. */
+/* Where the target is given: world space, or the BODY root's frame at the
+ * solved time (P_body + Q_body · target, the body root's global position
+ * and orientation in the starting pose), so that on a playing clip it
+ * travels with the character. The body root is core/rig.h's
+ * rig_body_root: the humanoid map's hips, else the child of a still
+ * reference root, else the clip's root. */
 typedef enum { IK_SPACE_WORLD = 0, IK_SPACE_ROOT } ik_space;
 
 const char *ik_space_name(ik_space space);
@@ -104,8 +107,8 @@ const ik_chain *ik_plan_chain(const ik_plan *plan);
 
 /* Solve the plan on a local pose of `clip` (joint_count rotations and
  * translations), writing the solved local pose and the result; the target
- * is taken to world space from the INPUT pose when the goal's space is
- * root, and written to target_world (optional). Refuses (BVHD_E_ARGUMENT)
+ * is taken to world space from the body root of the INPUT pose when the
+ * goal's space is root, and written to target_world (optional). Refuses (BVHD_E_ARGUMENT)
  * a clip that is not the plan's: its buffers would not fit the chain.
  * Otherwise as ik_solve(). */
 int ik_plan_solve(ik_plan *plan, const bvh_clip *clip, const double *in_rotations,
