@@ -13,7 +13,7 @@ import { tmpdir } from 'node:os';
 import path from 'node:path';
 import { fileURLToPath } from 'node:url';
 import { chromium } from 'playwright-core';
-import { CHROMIUM_ARGS, changedPixels, classifyPixels, decodePng, missingBodyModule, startDaemon, topColor } from './viewer_support.mjs';
+import { CHROMIUM_ARGS, changedPixels, classifyPixels, decodePng, startDaemon, topColor } from './viewer_support.mjs';
 
 const root = path.resolve(path.dirname(fileURLToPath(import.meta.url)), '..', '..');
 const bin = process.env.BVHD_BIN || path.join(root, 'build', 'san', 'bvhd');
@@ -84,7 +84,6 @@ const distance = (a, b) => Math.hypot(a[0] - b[0], a[1] - b[1], a[2] - b[2]);
 // whether uploads are on, so it no longer probes with a tokenless PUT (401).
 const EXPECTED_CONSOLE = /Failed to load resource: the server responded with a status of (422)/;
 
-const bodyMissing = (message) => missingBodyModule(message, path.join(root, 'web'));
 
 const skip = existsSync(chromiumPath) ? false : `no Chromium at ${chromiumPath}`;
 if (skip && process.env.CI === 'true') throw new Error(`CI=true but ${skip}`);
@@ -115,7 +114,7 @@ describe('browser viewer', { skip, timeout: 120000 }, () => {
     });
     page = await browser.newPage({ viewport: { width: 1200, height: 760 } });
     page.on('console', (message) => {
-      if (message.type() === 'error' && !bodyMissing(message)) consoleErrors.push(message.text());
+      if (message.type() === 'error') consoleErrors.push(message.text());
     });
     page.on('pageerror', (error) => consoleErrors.push(`page error: ${error.message}`));
   });

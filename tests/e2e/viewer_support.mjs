@@ -3,20 +3,12 @@
 // screenshots, and measure them (pixels that are neither background nor
 // grid, pixels that changed between two screenshots).
 import { spawn } from 'node:child_process';
-import { existsSync } from 'node:fs';
 import path from 'node:path';
 import { inflateSync } from 'node:zlib';
 
 // Debian's Chromium, headless, WebGL2 on SwiftShader (no GPU on the test machines).
 export const CHROMIUM_ARGS = ['--headless', '--no-sandbox', '--disable-gpu', '--disable-background-networking',
   '--use-angle=swiftshader', '--enable-unsafe-swiftshader'];
-
-// Until web/js/body.js (the skinned body, its own module) lands, the page's
-// dynamic import of it is a 404 that Chromium logs as a console error: true
-// for that message only, and only while the file is absent.
-export function missingBodyModule(message, webDir) {
-  return !existsSync(path.join(webDir, 'js', 'body.js')) && /\/js\/body\.js$/.test(message.location().url || '');
-}
 
 // ---- the daemon ------------------------------------------------------------
 

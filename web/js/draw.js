@@ -27,13 +27,26 @@ function flatPose(pose, into) {
   return into;
 }
 
+// The skeleton the body is skinned to: the clip's, with the hidden joints
+// (a reference root that only carries the body) cut off, so no shell is
+// drawn from a still root to the walking hips, even on a frame where that
+// bone happens to have its rest length, and the hips do not blend towards it.
+function bodySkeleton(clip) {
+  const hidden = new Set(clip.hidden);
+  const parents = Int32Array.from(clip.parents, (p, j) => (hidden.has(j) || hidden.has(p) ? -1 : p));
+  const rest = new Float32Array(clip.rest.length * 3);
+  clip.rest.forEach((p, j) => rest.set(p, j * 3));
+  return { parents, rest, endSites: clip.endSites };
+}
+
 // The renderer of one canvas. `body` is the skinned mesh of web/js/body.js
-// (createBody(gl)) or null when there is none.
+// (createBody(gl)), set once by main.js; it is drawn when state.body.enabled.
 export function createRenderer(gl, canvas) {
   const skeleton = createSkeletonRenderer(gl);
   const ground = createGroundRenderer(gl);
   const view = { lightDirection: LIGHT_DIRECTION };
   const scratch = {};
+  let shifted = new Float32Array(0); // positions + the display offset (rest pose shown where the body stands)
   let body = null, bodyClip = null;
 
   return {
@@ -76,16 +89,21 @@ export function createRenderer(gl, canvas) {
         if (handle) pushSphere(skeleton.lists.overlay, handle.center, handle.radius, palette.handle, 0.9);
       }
       if (withBody) {
-        if (bodyClip !== clip.id) {
-          const rest = new Float32Array(clip.rest.length * 3);
-          clip.rest.forEach((p, j) => rest.set(p, j * 3));
-          body.setSkeleton(Int32Array.from(clip.parents), rest, clip.endSites);
-          bodyClip = clip.id;
+        if (bodyClip !== clip) { // a new clip, or the same id uploaded again
+          const skeleton = bodySkeleton(clip);
+          body.setSkeleton(skeleton.parents, skeleton.rest, skeleton.endSites);
+          bodyClip = clip;
         }
+        // the same display transform as the bones: clip space + pose.offset
         const flat = flatPose(pose, scratch);
         let positions = flat.positions;
-        if (pose.offset[0] || pose.offset[1] || pose.offset[2]) {
-          positions = Float32Array.from(positions, (v, i) => v + pose.offset[i % 3]);
+        const [ox, oy, oz] = pose.offset;
+        if (ox || oy || oz) {
+          if (shifted.length !== positions.length) shifted = new Float32Array(positions.length);
+          for (let i = 0; i < positions.length; i += 3) {
+            shifted[i] = positions[i] + ox; shifted[i + 1] = positions[i + 1] + oy; shifted[i + 2] = positions[i + 2] + oz;
+          }
+          positions = shifted;
         }
         body.update(positions, flat.orientations);
         body.draw(view.viewProjection, LIGHT_DIRECTION);

@@ -123,13 +123,15 @@ export function chainIndices(parents, a, b) {
 //   source: the frame source (setIk/clearIk)
 //   hooks: {changed(), poseOverride(frame | null), displayOffset(), view(), pause()}
 //
-// The target lives in the ROOT joint's frame (the API's "space": "root"):
+// The target lives in the BODY root's frame (the API's "space": "root":
+// state.clip.follow, the server's body root, e.g. Hips under a still
+// reference root):
 // ik.rootTarget is what is sent, ik.target its world position in the pose
 // drawn last, so a target dragged beside the hand walks with the body.
 export function createIkController(state, source, hooks) {
   const ik = state.ik;
   let dragPlane = null; // {point, normal, grab} in display space
-  let root = { position: [0, 0, 0], orientation: [0, 0, 0, 1] }; // of the pose drawn last
+  let root = { position: [0, 0, 0], orientation: [0, 0, 0, 1] }; // the body root's, in the pose drawn last
 
   const jointIndex = (name) => (state.clip ? state.clip.names.indexOf(name) : -1);
   const conjugate = (q) => [-q[0], -q[1], -q[2], q[3]];
@@ -297,13 +299,14 @@ export function createIkController(state, source, hooks) {
     },
 
     // After each drawn pose (clip-space positions and orientations, the
-    // frame number or -1): follow the root, place a pending target, track
+    // frame number or -1): follow the body root, place a pending target, track
     // the end joint, and keep the HTTP solve current.
     poseDrawn(positions, orientations, frame) {
       if (!ik.enabled || !state.clip) return;
       const end = jointIndex(ik.end), start = jointIndex(ik.start);
       if (end < 0 || !positions[end]) return;
-      root = { position: Array.from(positions[0]), orientation: orientations ? Array.from(orientations[0]) : [0, 0, 0, 1] };
+      const body = positions[state.clip.follow] ? state.clip.follow : 0;
+      root = { position: Array.from(positions[body]), orientation: orientations ? Array.from(orientations[body]) : [0, 0, 0, 1] };
       ik.endPosition = Array.from(positions[end]);
       const chain = chainIndices(state.clip.parents, start, end);
       let length = 0;

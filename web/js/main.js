@@ -1,10 +1,11 @@
 // main.js - puts the viewer together: the state module (state.js, the only
 // mutator), the input module (input.js: pointer, keyboard, picking), the
 // draw module (draw.js, draws a given state), the page's controls (ui.js),
-// the optional skinned body (body.js, loaded when present) and, with
+// the skinned body (body.js, drawn when the Body toggle is on) and, with
 // ?debug, the test hook (debug.js). A frame is drawn only when something
 // changed.
 
+import { createBody } from './body.js';
 import { createContext, needsResize } from './gl.js';
 import { createRenderer } from './draw.js';
 import { attachInput } from './input.js';
@@ -27,15 +28,7 @@ attachInput(document, canvas, store, ui);
 let needsDraw = true;
 store.onChange(() => { needsDraw = true; });
 
-// The skinned body is a module of its own; without it (or without a real
-// mesh in it) the Body toggle stays hidden.
-import('./body.js').then((module) => {
-  if (typeof module.createBody !== 'function') return;
-  const body = module.createBody(gl);
-  if (!body || typeof body.draw !== 'function') return;
-  renderer.setBody(body);
-  actions.setBodyAvailable(true);
-}).catch(() => actions.setBodyAvailable(false));
+renderer.setBody(createBody(gl));
 
 if (params.has('debug')) {
   import('./debug.js').then((module) => module.installDebugHook(window, store, canvas));

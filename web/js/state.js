@@ -48,26 +48,18 @@ function unionBounds(list) {
 }
 
 // The body of a rig and the reference joints that only carry it.
-//   info: GET /clips/{id} (joints, humanoid), samples: frames sampled over the clip
-// Returns {follow: the joint the camera follows, hidden: [joints not drawn]}.
-// With a humanoid map the body is its hips; without one, a root whose
-// position never moves and whose child has its own translation channels
-// carries that child. The hidden joints are the body's ancestors when each
-// has that one child only (a reference root, not a part of the body).
-export function rigOf(info, samples) {
+//   info: GET /clips/{id} (joints, and "body": the server's body root)
+// Returns {follow: the joint the camera follows and IK's space "root" is
+// the frame of, hidden: [joints not drawn]}. The body root is the server's
+// (src/core/rig.h, rig_body_root: the humanoid map's hips, else the child
+// of a still reference root, else the root), so the page and the API agree
+// on it. The hidden joints are the body's ancestors when each has that one
+// child only (a reference root, not a part of the body).
+export function rigOf(info) {
   const joints = info.joints;
   const children = joints.map(() => 0);
   joints.forEach((j) => { if (j.parent >= 0) children[j.parent]++; });
-  let body = -1;
-  const hips = info.humanoid && info.humanoid.bones && info.humanoid.bones.hips;
-  if (hips) body = joints.findIndex((j) => j.name === hips.joint);
-  if (body < 0 && joints.length > 1 && children[0] === 1 && samples.length) {
-    const child = joints.findIndex((j) => j.parent === 0);
-    const translates = joints[child].channels.some((c) => /position$/i.test(c));
-    const first = samples[0].positions[0];
-    const still = samples.every((f) => vec3.distance(f.positions[0], first) < 1e-6 * (1 + Math.hypot(...first)));
-    if (translates && still) body = child;
-  }
+  const body = typeof info.body === 'string' ? joints.findIndex((j) => j.name === info.body) : -1;
   const hidden = [];
   for (let j = body >= 0 ? joints[body].parent : -1; j >= 0; j = joints[j].parent) {
     if (children[j] !== 1) return { follow: body, hidden: [] };
@@ -98,7 +90,7 @@ export function createStore(env) {
     stats: { framesDrawn: 0, framesReceived: 0, fps: 0, dropped: 0, superseded: 0, skipped: 0 },
     selection: { hover: -1, selected: -1 },
     followCamera: false,
-    body: { available: false, enabled: false }, // the skinned mesh (web/js/body.js)
+    body: { enabled: false }, // the skinned mesh (web/js/body.js) drawn around the bones
     panelOpen: true,      // the side panel, a sheet on narrow screens
     help: false,          // the keyboard shortcuts list
     ik: createIkState(),
@@ -257,7 +249,7 @@ export function createStore(env) {
       const step = Math.max(1, Math.ceil(frames / 40));
       const samples = frames > 0 ? (await api.clipFrames(id, 0, frames, step)).frames : [];
       if (token !== clipToken) return;
-      const rig = rigOf(info, samples);
+      const rig = rigOf(info);
       const hidden = new Set(rig.hidden);
       const shown = (positions) => positions.filter((_, j) => !hidden.has(j));
       const scale = measureClip(shown(rest.positions), samples.map((f) => shown(f.positions)));
@@ -445,13 +437,8 @@ export function createStore(env) {
     dragIk(ray) { ik.dragTo(ray); },
     endIkDrag() { ik.endDrag(); },
 
-    setBodyAvailable(on) {
-      state.body.available = on;
-      if (!on) state.body.enabled = false;
-      changed();
-    },
     setBody(on) {
-      state.body.enabled = on && state.body.available;
+      state.body.enabled = !!on;
       changed();
     },
     togglePanel(open = !state.panelOpen) {

@@ -74,7 +74,7 @@ export function createUi(doc, actions) {
     speed: $('speed'), speedLabel: $('speed-label'), loop: $('loop'), rest: $('rest'),
     frameInput: $('frame-input'), reverse: $('reverse'), slower: $('slower'), faster: $('faster'),
     panelToggle: $('panel-toggle'), helpToggle: $('help-toggle'), help: $('help'), helpList: $('help-list'),
-    body: $('body'), bodyRow: $('body-row'), ikLimits: $('ik-limits'), ikCompareLabel: $('ik-compare-label'),
+    body: $('body'), ikLimits: $('ik-limits'), ikCompareLabel: $('ik-compare-label'),
     ikTableWhole: $('ik-table'), uploadHint: $('upload-hint'), uploadRow: $('upload-row'), uploadFile: $('upload-file'),
   };
   let syncIterations = false; // the field shows the budget in force after each change
@@ -240,7 +240,6 @@ export function createUi(doc, actions) {
       doc.body.classList.toggle('panel-closed', !state.panelOpen);
       el.panelToggle.setAttribute('aria-expanded', String(state.panelOpen));
       el.help.hidden = !state.help;
-      el.bodyRow.hidden = !state.body.available;
       el.body.checked = state.body.enabled;
       el.loop.checked = tr.loop;
       el.rest.checked = tr.rest;
