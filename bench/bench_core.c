@@ -379,6 +379,22 @@ static void run_fk_frames(void *context)
     benchmark_sink = benchmark_sink + (double)written + job->positions[0];
 }
 
+/* The float32 whole-clip path (fk_frames_f32): with orientations, and
+ * positions only (what `bvhd fk --format f32` runs). */
+typedef struct {
+    const bvh_clip *clip;
+    float *positions;    /* frame_count·joint_count·3 */
+    float *orientations; /* frame_count·joint_count·4, or NULL */
+} fk_f32_job;
+
+static void run_fk_frames_f32(void *context)
+{
+    fk_f32_job *job = context;
+    int written = fk_frames_f32(job->clip, 0, job->clip->frame_count, 1, job->positions,
+                                job->orientations);
+    benchmark_sink = benchmark_sink + (double)written + job->positions[0];
+}
+
 static void run_baseline_fk(void *context)
 {
     fk_job *job = context;
@@ -581,6 +597,7 @@ typedef struct {
     double parse_ns, baseline_parse_ns, cold_parse_ns;
     double joint_frames;           /* frame_count · joint_count */
     double fk_ns, baseline_fk_ns;
+    double f32_ns, f32_positions_ns; /* fk_frames_f32 with / without orientations */
     int failed;                    /* a correctness check failed */
     int measured_fk;
 } clip_result;
@@ -601,6 +618,7 @@ static const char *TABLE_HEADER =
     "file                                          KiB joints frames |"
     " parse MB/s  strtod MB/s  ratio derive%  cold MB/s |"
     " FK ns/jnt  base ns/jnt   ratio    FK fps |"
+    " f32 ns/jnt  ratio f32pos ns/jnt  ratio  f32 |dP| |"
     "  max |dP|    checksum\n";
 
 /* Measure one text and print its row. */
@@ -650,18 +668,25 @@ static clip_result bench_clip(const input_text *input)
     double *base_positions = malloc((entries ? entries : 1) * 3 * sizeof *base_positions);
     double *orientations = malloc((entries ? entries : 1) * 4 * sizeof *orientations);
     double *globals = malloc((size_t)clip->joint_count * 9 * sizeof *globals);
-    if (!positions || !base_positions || !orientations || !globals) {
+    float *f32_positions = malloc((entries ? entries : 1) * 3 * sizeof *f32_positions);
+    float *f32_orientations = malloc((entries ? entries : 1) * 4 * sizeof *f32_orientations);
+    if (!positions || !base_positions || !orientations || !globals || !f32_positions ||
+        !f32_orientations) {
         fprintf(stderr, "bench_core: out of memory\n");
         exit(1);
     }
 
     fk_job bvhd_fk = {clip, positions, orientations, NULL};
     fk_job base_fk = {clip, base_positions, NULL, globals};
-    double max_difference = 0.0, max_coordinate = 0.0, checksum = 0.0;
+    double max_difference = 0.0, max_coordinate = 0.0, checksum = 0.0, f32_difference = 0.0;
     if (entries > 0) {
         result.measured_fk = 1;
         result.fk_ns = best_ns_per_call(run_fk_frames, &bvhd_fk);
         result.baseline_fk_ns = best_ns_per_call(run_baseline_fk, &base_fk);
+        fk_f32_job f32_fk = {clip, f32_positions, f32_orientations};
+        fk_f32_job f32_pos = {clip, f32_positions, NULL};
+        result.f32_ns = best_ns_per_call(run_fk_frames_f32, &f32_fk);
+        result.f32_positions_ns = best_ns_per_call(run_fk_frames_f32, &f32_pos);
         /* both buffers hold the last run's output */
         for (size_t i = 0; i < entries * 3; i++) {
             double d = fabs(positions[i] - base_positions[i]);
@@ -673,6 +698,11 @@ static clip_result bench_clip(const input_text *input)
         }
         for (size_t i = 0; i < entries * 4; i++)
             checksum += orientations[i];
+        for (size_t i = 0; i < entries * 3; i++) {
+            double d = fabs(f32_positions[i] - base_positions[i]);
+            if (d > f32_difference || isnan(d))
+                f32_difference = isnan(d) ? INFINITY : d;
+        }
     }
     int fk_agrees = max_difference <= FK_RELATIVE_TOLERANCE * max_coordinate + 1e-9;
 
@@ -688,12 +718,16 @@ static clip_result bench_clip(const input_text *input)
     if (result.measured_fk) {
         double fk_per_joint = result.fk_ns / (double)entries;
         double base_per_joint = result.baseline_fk_ns / (double)entries;
-        printf(" %9.2f %12.2f %6.2fx %9s | %9.2e %s %.9e\n", fk_per_joint, base_per_joint,
-               base_per_joint / fk_per_joint,
-               format_rate(fps, clip->frame_count / (result.fk_ns * 1e-9)), max_difference,
-               fk_agrees ? "ok" : "!!", checksum);
+        printf(" %9.2f %12.2f %6.2fx %9s | %10.2f %5.2fx %13.2f %5.2fx %9.2e | %9.2e %s %.9e\n",
+               fk_per_joint, base_per_joint, base_per_joint / fk_per_joint,
+               format_rate(fps, clip->frame_count / (result.fk_ns * 1e-9)),
+               result.f32_ns / (double)entries, result.baseline_fk_ns / result.f32_ns,
+               result.f32_positions_ns / (double)entries,
+               result.baseline_fk_ns / result.f32_positions_ns, f32_difference,
+               max_difference, fk_agrees ? "ok" : "!!", checksum);
     } else {
-        printf(" %9s %12s %7s %9s | (no frames)\n", "-", "-", "-", "-");
+        printf(" %9s %12s %7s %9s | %10s %6s %13s %6s %9s | (no frames)\n", "-", "-", "-", "-",
+               "-", "-", "-", "-", "-");
     }
     if (value_mismatches)
         printf("  note: %zu of %zu MOTION values differ between number_parse and strtod\n",
@@ -711,6 +745,8 @@ static clip_result bench_clip(const input_text *input)
     free(base_positions);
     free(orientations);
     free(globals);
+    free(f32_positions);
+    free(f32_orientations);
     bvh_clip_free(clip);
     return result;
 }
@@ -766,6 +802,7 @@ int main(int argc, char **argv)
 
     double total_bytes = 0, total_parse_ns = 0, total_base_parse_ns = 0, total_cold_ns = 0;
     double total_joint_frames = 0, total_fk_ns = 0, total_base_fk_ns = 0;
+    double total_f32_ns = 0, total_f32_positions_ns = 0;
     int parsed_files = 0, warm_below = 0, cold_below = 0;
     double worst_mb_s = INFINITY, worst_cold_mb_s = INFINITY;
     char worst_name[64] = "", worst_cold_name[64] = "";
@@ -797,6 +834,8 @@ int main(int argc, char **argv)
             total_joint_frames += r.joint_frames;
             total_fk_ns += r.fk_ns;
             total_base_fk_ns += r.baseline_fk_ns;
+            total_f32_ns += r.f32_ns;
+            total_f32_positions_ns += r.f32_positions_ns;
         }
         free(inputs[i].text);
     }
@@ -822,15 +861,26 @@ int main(int argc, char **argv)
         printf("total FK: %.0f joint-frames: fk_frames %.2f ns/joint, baseline %.2f ns/joint, "
                "ratio %.2fx\n", total_joint_frames, total_fk_ns / total_joint_frames,
                total_base_fk_ns / total_joint_frames, total_base_fk_ns / total_fk_ns);
+    if (total_joint_frames > 0)
+        printf("total FK float32 (%s): with orientations %.2f ns/joint (%.0f M/s, ratio %.2fx), "
+               "positions only %.2f ns/joint (%.0f M/s, ratio %.2fx)\n",
+               fk_path_name(fk_path_auto_f32()), total_f32_ns / total_joint_frames,
+               total_joint_frames / total_f32_ns * 1e3, total_base_fk_ns / total_f32_ns,
+               total_f32_positions_ns / total_joint_frames,
+               total_joint_frames / total_f32_positions_ns * 1e3,
+               total_base_fk_ns / total_f32_positions_ns);
     /* one machine-readable line for bench/bench_summary.mjs (bench/README.md) */
     printf("SUMMARY core files=%d bytes=%.0f parse_warm_mb_s=%.3f parse_cold_mb_s=%.3f "
            "strtod_mb_s=%.3f joint_frames=%.0f fk_ns_per_joint=%.4f base_fk_ns_per_joint=%.4f "
-           "checks=%s\n", parsed_files, total_bytes,
+           "fk_f32_ns_per_joint=%.4f fk_f32_pos_ns_per_joint=%.4f checks=%s\n",
+           parsed_files, total_bytes,
            total_bytes > 0 ? total_bytes / total_parse_ns * 1e3 : 0.0,
            total_bytes > 0 ? total_bytes / total_cold_ns * 1e3 : 0.0,
            total_bytes > 0 ? total_bytes / total_base_parse_ns * 1e3 : 0.0, total_joint_frames,
            total_joint_frames > 0 ? total_fk_ns / total_joint_frames : 0.0,
            total_joint_frames > 0 ? total_base_fk_ns / total_joint_frames : 0.0,
+           total_joint_frames > 0 ? total_f32_ns / total_joint_frames : 0.0,
+           total_joint_frames > 0 ? total_f32_positions_ns / total_joint_frames : 0.0,
            failures ? "failed" : "ok");
     printf("bench_core: %.1f s; correctness checks: %s\n", (now_ns() - wall_start) * 1e-9,
            failures ? "FAILED" : "ok");

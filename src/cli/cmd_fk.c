@@ -77,11 +77,14 @@ static void write_f32(FILE *out, const double *values, size_t count)
 
 /* ---- whole-clip FK over the machine's cores ---------------------------------- */
 
-/* One thread's share: frames k0..k1-1 of the selection first, first + step. */
+/* One thread's share: frames k0..k1-1 of the selection first, first + step,
+ * into double outputs (positions, orientations) or, when positions_f32 is
+ * set, float32 positions only (fk_frames_f32). */
 typedef struct {
     const bvh_clip *clip;
     int first, step, k0, k1;
     double *positions, *orientations;
+    float *positions_f32;
 } fk_share;
 
 static void *fk_share_run(void *context)
@@ -90,20 +93,25 @@ static void *fk_share_run(void *context)
     size_t joints = (size_t)share->clip->joint_count;
     int from = share->first + share->k0 * share->step;
     int to = share->first + (share->k1 - 1) * share->step + 1;
-    fk_frames(share->clip, from, to, share->step,
-              share->positions + (size_t)share->k0 * joints * 3,
-              share->orientations + (size_t)share->k0 * joints * 4);
+    if (share->positions_f32)
+        fk_frames_f32(share->clip, from, to, share->step,
+                      share->positions_f32 + (size_t)share->k0 * joints * 3, NULL);
+    else
+        fk_frames(share->clip, from, to, share->step,
+                  share->positions + (size_t)share->k0 * joints * 3,
+                  share->orientations + (size_t)share->k0 * joints * 4);
     return NULL;
 }
 
 enum { FK_MAX_THREADS = 8, FK_FRAMES_PER_THREAD = 256 };
 
-/* fk_frames of `count` frames split over up to one thread per online CPU
- * (at least FK_FRAMES_PER_THREAD frames each); the core stays
- * single-threaded, each thread runs fk_frames on its own slice. Falls back
- * to the calling thread when a thread cannot start. */
+/* fk_frames (or, with positions_f32, fk_frames_f32 positions only) of
+ * `count` frames split over up to one thread per online CPU (at least
+ * FK_FRAMES_PER_THREAD frames each); the core stays single-threaded, each
+ * thread runs on its own slice. Falls back to the calling thread when a
+ * thread cannot start. */
 static void fk_frames_parallel(const bvh_clip *clip, int first, int step, int count,
-                               double *positions, double *orientations)
+                               double *positions, double *orientations, float *positions_f32)
 {
     long cpus = sysconf(_SC_NPROCESSORS_ONLN);
     int threads = cpus > 1 ? (int)(cpus < FK_MAX_THREADS ? cpus : FK_MAX_THREADS) : 1;
@@ -115,7 +123,7 @@ static void fk_frames_parallel(const bvh_clip *clip, int first, int step, int co
     for (int t = 0; t < threads; t++) {
         shares[t] = (fk_share){clip, first, step, (int)((long long)count * t / threads),
                                (int)((long long)count * (t + 1) / threads), positions,
-                               orientations};
+                               orientations, positions_f32};
         if (shares[t].k1 <= shares[t].k0)
             continue;
         if (t > 0 && pthread_create(&ids[t], NULL, fk_share_run, &shares[t]) == 0)
@@ -127,6 +135,33 @@ static void fk_frames_parallel(const bvh_clip *clip, int first, int step, int co
     for (int t = 1; t < threads; t++)
         if (started[t])
             pthread_join(ids[t], NULL);
+}
+
+/* --format f32 of a frame range: float32 FK of positions only, written as
+ * they are (the dump is little-endian float32, this host's layout). Returns
+ * 1 when done (rc set), 0 when this clip or host needs the double path. */
+static int write_f32_frames(const bvh_clip *clip, int first, int step, int count, int *rc)
+{
+#if defined(__BYTE_ORDER__) && __BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__
+    size_t values = (size_t)count * (size_t)clip->joint_count * 3;
+    if (fk_frames_f32(clip, 0, 0, 1, NULL, NULL) == BVHD_E_ARGUMENT)
+        return 0;
+    float *positions = malloc((values ? values : 1) * sizeof *positions);
+    if (positions == NULL) {
+        fprintf(stderr, "bvhd: out of memory\n");
+        *rc = CLI_EXIT_FAILURE;
+        return 1;
+    }
+    if (count > 0)
+        fk_frames_parallel(clip, first, step, count, NULL, NULL, positions);
+    fwrite(positions, sizeof *positions, values, stdout);
+    *rc = fflush(stdout) || ferror(stdout) ? CLI_EXIT_FAILURE : CLI_EXIT_OK;
+    free(positions);
+    return 1;
+#else
+    (void)clip; (void)first; (void)step; (void)count; (void)rc;
+    return 0;
+#endif
 }
 
 int cmd_fk(int argc, char **argv)
@@ -214,6 +249,10 @@ int cmd_fk(int argc, char **argv)
         bvh_clip_free(clip);
         return CLI_EXIT_USAGE;
     }
+    if (f32 && select == SELECT_RANGE && write_f32_frames(clip, first, step, count, &rc)) {
+        bvh_clip_free(clip);
+        return rc;
+    }
     double *positions = malloc((count ? (size_t)count : 1) * joints * 3 * sizeof *positions);
     double *orientations = malloc((count ? (size_t)count : 1) * joints * 4 * sizeof *orientations);
     double *local = malloc(joints * 7 * sizeof *local);
@@ -234,7 +273,7 @@ int cmd_fk(int argc, char **argv)
         time_of_sample = frame_position * clip->frame_time_s;
         sampled_frame = (int)floor(frame_position);
     } else if (count > 0) {
-        fk_frames_parallel(clip, first, step, count, positions, orientations);
+        fk_frames_parallel(clip, first, step, count, positions, orientations, NULL);
     }
     if (f32) {
         write_f32(stdout, positions, (size_t)count * joints * 3);

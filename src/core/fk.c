@@ -109,6 +109,8 @@ int fk_range_count(const bvh_clip *clip, int first, int end, int step)
 
 int fk_path_available(fk_path path)
 {
+    if (path == FK_PATH_AVX512)
+        return fk_block_avx2_available() && fk_block_avx512_available();
     return path != FK_PATH_AVX2 || fk_block_avx2_available();
 }
 
@@ -121,7 +123,7 @@ const char *fk_path_name(fk_path path)
 {
     if (path == FK_PATH_AUTO)
         path = fk_path_auto();
-    return path == FK_PATH_AVX2 ? "avx2" : "scalar";
+    return path == FK_PATH_AVX512 ? "avx512" : path == FK_PATH_AVX2 ? "avx2" : "scalar";
 }
 
 int fk_frames_on(fk_path path, const bvh_clip *clip, int first, int end, int step,
@@ -134,6 +136,8 @@ int fk_frames_on(fk_path path, const bvh_clip *clip, int first, int end, int ste
     int done = 0;
     if (path == FK_PATH_AUTO)
         path = fk_path_auto();
+    if (path == FK_PATH_AVX512)
+        path = FK_PATH_AVX2; /* the double path has no 16-lane form */
     if (path == FK_PATH_AVX2 && fk_block_avx2_available() && count >= FK_BLOCK_FRAMES) {
         int depth = fk_block_max_depth(clip);
         if (depth >= 0 && depth < FK_BLOCK_MAX_DEPTH) {

@@ -53,13 +53,16 @@ int fk_frames(const bvh_clip *clip, int first, int end, int step,
 typedef enum {
     FK_PATH_AUTO = 0, /* the fastest this CPU has (what fk_frames uses) */
     FK_PATH_SCALAR,   /* one frame at a time, fk_frame's code */
-    FK_PATH_AVX2      /* four frames per AVX2 vector */
+    FK_PATH_AVX2,     /* four frames per AVX2 vector (fk_frames_f32: eight) */
+    FK_PATH_AVX512    /* fk_frames_f32: sixteen frames per AVX-512 vector;
+                       * fk_frames runs its AVX2 code */
 } fk_path;
 
 /* True when `path` can run on this CPU (AUTO and SCALAR always can). */
 int fk_path_available(fk_path path);
 
-/* The path AUTO resolves to here, and a name for it ("avx2", "scalar"). */
+/* The path AUTO resolves to here, and a name for it ("avx512", "avx2",
+ * "scalar"). */
 fk_path fk_path_auto(void);
 const char *fk_path_name(fk_path path);
 
@@ -67,6 +70,27 @@ const char *fk_path_name(fk_path path);
  * and the same results. A path the CPU lacks runs the scalar code. */
 int fk_frames_on(fk_path path, const bvh_clip *clip, int first, int end, int step,
                  double *positions, double *orientations);
+
+/* fk_frames with float32 results, for outputs that are float32 anyway (the
+ * f32 dump, binary frames): the same range contract and layout, positions
+ * 3 floats per joint, orientations 4 (NULL: not written, which is faster).
+ * The vector paths compute in float32 with FMA (16 frames per AVX-512
+ * vector or 8 per AVX2 one, chosen at run time; fk_path_auto_f32); they
+ * agree with fk_frames to a few 1e-7 of the skeleton's height, not bit for
+ * bit. Angles of 1440 degrees or more (or NaN) and clips of more than 768
+ * channels take the scalar path (fk_frame's double arithmetic, rounded).
+ * Returns the number of frames written, BVHD_E_RANGE as fk_frames, or
+ * BVHD_E_ARGUMENT for a skeleton deeper than 63 joints or whose joints are
+ * not in depth-first order (never a parsed clip; that is checked first, so
+ * an empty range tells whether a clip is supported): use fk_frames there. */
+int fk_frames_f32(const bvh_clip *clip, int first, int end, int step,
+                  float *positions, float *orientations);
+
+/* fk_frames_f32 on a chosen path (a path the CPU lacks runs the scalar
+ * code), and the path its AUTO resolves to here. */
+int fk_frames_f32_on(fk_path path, const bvh_clip *clip, int first, int end, int step,
+                     float *positions, float *orientations);
+fk_path fk_path_auto_f32(void);
 
 /* Number of frames fk_frames writes for a range, or BVHD_E_RANGE. */
 int fk_range_count(const bvh_clip *clip, int first, int end, int step);

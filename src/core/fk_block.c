@@ -59,6 +59,11 @@ int fk_block_avx2_available(void)
     return __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
 }
 
+int fk_block_avx512_available(void)
+{
+    return __builtin_cpu_supports("avx512f");
+}
+
 /* Four doubles, one per frame of the block. GCC's vector operators act
  * lane by lane with the same IEEE semantics as the scalar expressions. */
 typedef double v4d __attribute__((vector_size(32)));
@@ -226,6 +231,11 @@ FK_AVX2 void fk_block_avx2(const bvh_clip *clip, int first, int count, int step,
 #else
 
 int fk_block_avx2_available(void)
+{
+    return 0;
+}
+
+int fk_block_avx512_available(void)
 {
     return 0;
 }

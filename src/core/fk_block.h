@@ -14,6 +14,9 @@ enum {
 /* Nonzero when this CPU runs AVX2 and FMA code. */
 int fk_block_avx2_available(void);
 
+/* Nonzero when this CPU runs AVX-512F code. */
+int fk_block_avx512_available(void);
+
 /* Depth (root = 0) of the deepest joint, or -1 when a joint's parent is not
  * on the path from the root to the previous joint. */
 int fk_block_max_depth(const bvh_clip *clip);

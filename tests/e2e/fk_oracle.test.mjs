@@ -34,3 +34,15 @@ test('whole-clip FK matches scipy on every frame of the shared clips', { skip: m
   assert.equal(result.status, 0, `oracle failed:\n${out}${result.stderr}`);
   assert.equal(out.trim().split('\n').filter((l) => l.endsWith(' ok')).length, files.length);
 });
+
+test('float32 whole-clip FK (fk --format f32) matches scipy on every frame of the shared clips', { skip: missing || false, timeout: 600000 }, () => {
+  const files = readdirSync(corpus.dir).filter((f) => f.endsWith('.bvh')).sort()
+    .map((f) => path.join(corpus.dir, f));
+  assert.ok(files.length > 0);
+  const result = spawnSync(python, [path.join(projectRoot, 'tests', 'oracle', 'fk_scipy.py'), '--f32', bvhdBin, ...files],
+    { maxBuffer: 1 << 26, timeout: 590000 });
+  const out = result.stdout.toString();
+  process.stdout.write(out);
+  assert.equal(result.status, 0, `oracle failed:\n${out}${result.stderr}`);
+  assert.equal(out.trim().split('\n').filter((l) => l.endsWith(' ok')).length, files.length);
+});

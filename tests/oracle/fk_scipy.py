@@ -1,7 +1,7 @@
 #!/usr/bin/python3
 """FK oracle: bvhd's whole-clip FK against scipy on every frame.
 
-usage: fk_scipy.py BVHD_BINARY FILE.bvh...
+usage: fk_scipy.py [--f32] BVHD_BINARY FILE.bvh...
 
 For each file this runs `BVHD_BINARY fk FILE` (every frame: the whole-clip
 fk_frames path, SIMD where the CPU has it, split over threads), then
@@ -13,6 +13,9 @@ P_i = P_parent + Q_parent.apply(L_i). It prints the worst position error
 relative to the skeleton height (the Y extent of the rest pose, else its
 largest extent) and the worst orientation angle, and exits 1 when a
 position is off by more than 1e-5 x height on any frame.
+
+With --f32 it runs `BVHD_BINARY fk FILE --format f32` instead (the float32
+whole-clip path, positions only) and checks the positions to the same bar.
 """
 import json
 import subprocess
@@ -110,6 +113,31 @@ def skeleton_height(joints):
     return extent[1] if extent[1] > 1e-9 else extent.max()
 
 
+def check_f32(binary, path):
+    with open(path, encoding="latin-1") as f:
+        joints, motion = parse_bvh(f.read())
+    out = subprocess.run([binary, "fk", path, "--format", "f32"], check=True,
+                         capture_output=True).stdout
+    name = path.rsplit("/", 1)[-1]
+    if len(out) != motion.shape[0] * len(joints) * 12:
+        print(f"{path}: bvhd wrote {len(out)} bytes, the oracle expects "
+              f"{motion.shape[0]} x {len(joints)} x 3 float32")
+        return False
+    if motion.shape[0] == 0:
+        return True
+    got_p = np.frombuffer(out, dtype="<f4").reshape(motion.shape[0], len(joints), 3)
+    want_p, _ = scipy_fk(joints, motion)
+    height = skeleton_height(joints)
+    error = np.linalg.norm(got_p.astype(np.float64) - want_p, axis=2)
+    worst = error.max()
+    frame, joint = np.unravel_index(error.argmax(), error.shape)
+    ok = worst <= BAR * height
+    print(f"  {name:44s} {motion.shape[0]:5d} frames {len(joints):3d} joints: f32 worst position "
+          f"{worst / height:.3g} x height (frame {frame} joint {joint}) "
+          f"{'ok' if ok else 'FAILS (bar 1e-5 x height)'}")
+    return ok
+
+
 def check(binary, path):
     with open(path, encoding="latin-1") as f:
         joints, motion = parse_bvh(f.read())
@@ -141,10 +169,15 @@ def check(binary, path):
 
 
 def main():
-    if len(sys.argv) < 3:
+    args = sys.argv[1:]
+    checker = check
+    if args and args[0] == "--f32":
+        checker = check_f32
+        args = args[1:]
+    if len(args) < 2:
         print(__doc__)
         return 2
-    results = [check(sys.argv[1], p) for p in sys.argv[2:]]
+    results = [checker(args[0], p) for p in args[1:]]
     return 0 if all(results) else 1
 
 

@@ -562,6 +562,161 @@ static void test_angles_of_many_turns(void **state)
     bvh_clip_free(clip);
 }
 
+/* ---- the float32 whole-clip path ---------------------------------------------- */
+
+/* fk_frames_f32 on every path this CPU has, against the independent matrix
+ * implementation on every frame (whole range, and first 1 step 3 so the
+ * vector blocks see strided rows and a scalar remainder): positions within
+ * 1e-5 x height, rotation-matrix entries within 1e-5; positions-only output
+ * (orientations NULL) is the same as with orientations. Returns 1 on a
+ * failure. */
+static int check_f32_accuracy(const bvh_clip *clip, const char *name, void *context)
+{
+    double *worst_relative = context;
+    size_t joints = (size_t)clip->joint_count, frames = (size_t)clip->frame_count;
+    size_t n = frames ? frames : 1;
+    float *got_p = malloc(n * joints * 3 * sizeof(float));
+    float *only_p = malloc(n * joints * 3 * sizeof(float));
+    float *got_q = malloc(n * joints * 4 * sizeof(float));
+    double *ref_p = malloc(joints * 3 * sizeof(double));
+    double *ref_r = malloc(joints * 9 * sizeof(double));
+    double *reduced = malloc((clip->channel_count ? (size_t)clip->channel_count : 1) *
+                             sizeof(double));
+    assert_true(got_p && only_p && got_q && ref_p && ref_r && reduced);
+    double height = bvh_clip_height(clip);
+    int failures = 0;
+    const fk_path paths[4] = {FK_PATH_AUTO, FK_PATH_SCALAR, FK_PATH_AVX2, FK_PATH_AVX512};
+    const int firsts[2] = {0, 1}, steps[2] = {1, 3};
+    for (int s = 0; s < 2; s++) {
+        int first = firsts[s] < clip->frame_count ? firsts[s] : 0;
+        int count = fk_range_count(clip, first, clip->frame_count, steps[s]);
+        for (int p = 0; p < 4; p++) {
+            if (!fk_path_available(paths[p]))
+                continue;
+            assert_int_equal(fk_frames_f32_on(paths[p], clip, first, clip->frame_count,
+                                              steps[s], got_p, got_q), count);
+            assert_int_equal(fk_frames_f32_on(paths[p], clip, first, clip->frame_count,
+                                              steps[s], only_p, NULL), count);
+            double position_error = 0.0, orientation_error = 0.0;
+            for (int k = 0; k < count; k++) {
+                const double *row = clip->motion +
+                                    (size_t)(first + k * steps[s]) * (size_t)clip->channel_count;
+                /* rotation angles reduced modulo 360 (fmod is exact) for the reference */
+                for (size_t j = 0; j < joints; j++)
+                    for (int c = 0; c < clip->joints[j].channel_count; c++) {
+                        int at = clip->joints[j].channel_base + c;
+                        reduced[at] = clip->joints[j].channels[c] >= BVH_XROTATION
+                                          ? fmod(row[at], 360.0) : row[at];
+                    }
+                reference_fk(clip, reduced, ref_p, ref_r);
+                for (size_t j = 0; j < joints; j++) {
+                    const float *gp = got_p + ((size_t)k * joints + j) * 3;
+                    const float *gq = got_q + ((size_t)k * joints + j) * 4;
+                    double d = 0.0, q[4], m[9];
+                    for (int a = 0; a < 3; a++)
+                        d += (gp[a] - ref_p[3 * j + a]) * (gp[a] - ref_p[3 * j + a]);
+                    d = sqrt(d);
+                    if (!(d <= position_error))
+                        position_error = isnan(d) ? INFINITY : d;
+                    for (int a = 0; a < 4; a++)
+                        q[a] = gq[a];
+                    quaternion_matrix(m, q);
+                    for (int i = 0; i < 9; i++) {
+                        double e = fabs(m[i] - ref_r[9 * j + i]);
+                        if (!(e <= orientation_error))
+                            orientation_error = isnan(e) ? INFINITY : e;
+                    }
+                }
+            }
+            if (memcmp(got_p, only_p, (size_t)count * joints * 3 * sizeof(float))) {
+                print_message("  %s: f32 %s positions differ without orientations\n", name,
+                              fk_path_name(paths[p]));
+                failures = 1;
+            }
+            double relative = position_error / height;
+            if (relative > *worst_relative)
+                *worst_relative = relative;
+            if (!(position_error <= 1e-5 * height) || !(orientation_error <= 1e-5)) {
+                print_message("  %s: f32 %s (step %d) position error %.3g x height, "
+                              "orientation entry %.3g: FAILS (1e-5)\n",
+                              name, fk_path_name(paths[p]), steps[s], relative,
+                              orientation_error);
+                failures = 1;
+            }
+        }
+    }
+    free(got_p);
+    free(only_p);
+    free(got_q);
+    free(ref_p);
+    free(ref_r);
+    free(reduced);
+    return failures;
+}
+
+static void test_f32_accuracy_on_shared_corpus(void **state)
+{
+    (void)state;
+    print_message("  fk_frames_f32 runs %s here\n", fk_path_name(fk_path_auto_f32()));
+    double worst_relative = 0.0;
+    int failures = support_each_shared_clip(check_f32_accuracy, &worst_relative);
+    if (failures < 0)
+        skip();
+    print_message("  f32 worst over the corpus and paths: %.3g x height\n", worst_relative);
+    assert_int_equal(failures, 0);
+}
+
+/* Many turns, NaN-free values past the polynomial's range (the scalar path
+ * redoes those blocks) and a range whose length is no multiple of the
+ * vector widths: within the bar of the reference on every path. */
+static void test_f32_angles_of_many_turns(void **state)
+{
+    (void)state;
+    bvh_clip *clip = support_parse_text(MANY_TURNS);
+    double worst = 0.0;
+    assert_int_equal(check_f32_accuracy(clip, "many turns", &worst), 0);
+    bvh_clip_free(clip);
+    /* 40 frames of the course chain's rows: 2 blocks of 16, 1 of 8, a tail */
+    char text[4096];
+    int at = snprintf(text, sizeof text, "%.*s", (int)(strstr(CHAIN, "Frames:") - CHAIN), CHAIN);
+    at += snprintf(text + at, sizeof text - (size_t)at, "Frames: 43\nFrame Time: 0.1\n");
+    for (int f = 0; f < 43; f++)
+        at += snprintf(text + at, sizeof text - (size_t)at, "%d %g %g\n", 17 * f - 300,
+                       1439.0 - 70.5 * f, (f % 7) * 51.25);
+    clip = support_parse_text(text);
+    assert_int_equal(check_f32_accuracy(clip, "chain", &worst), 0);
+    bvh_clip_free(clip);
+}
+
+/* A chain 70 joints deep is refused (BVHD_E_ARGUMENT, nothing written);
+ * fk_frames takes it. */
+static void test_f32_refuses_deep_skeletons(void **state)
+{
+    (void)state;
+    enum { DEPTH = 70 };
+    char *text = malloc(DEPTH * 64 + 256);
+    assert_non_null(text);
+    int at = sprintf(text, "HIERARCHY\n");
+    for (int d = 0; d < DEPTH; d++)
+        at += sprintf(text + at, "%s J%d\n{\n OFFSET 0 1 0\n CHANNELS 1 Zrotation\n",
+                      d == 0 ? "ROOT" : "JOINT", d);
+    for (int d = 0; d < DEPTH; d++)
+        at += sprintf(text + at, "}\n");
+    at += sprintf(text + at, "MOTION\nFrames: 1\nFrame Time: 0.1\n");
+    for (int d = 0; d < DEPTH; d++)
+        at += sprintf(text + at, "1 ");
+    sprintf(text + at, "\n");
+    bvh_clip *clip = support_parse_text(text);
+    free(text);
+    float p[DEPTH * 3];
+    assert_int_equal(fk_frames_f32(clip, 0, 0, 1, NULL, NULL), BVHD_E_ARGUMENT);
+    assert_int_equal(fk_frames_f32(clip, 0, 1, 1, p, NULL), BVHD_E_ARGUMENT);
+    assert_int_equal(fk_frames_f32(clip, 0, 2, 1, p, NULL), BVHD_E_ARGUMENT);
+    double dp[DEPTH * 3], dq[DEPTH * 4];
+    assert_int_equal(fk_frames(clip, 0, 1, 1, dp, dq), 1);
+    bvh_clip_free(clip);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -575,6 +730,9 @@ int main(void)
         cmocka_unit_test(test_fk_accuracy_on_shared_corpus),
         cmocka_unit_test(test_whole_clip_paths_match_fk_frame),
         cmocka_unit_test(test_angles_of_many_turns),
+        cmocka_unit_test(test_f32_accuracy_on_shared_corpus),
+        cmocka_unit_test(test_f32_angles_of_many_turns),
+        cmocka_unit_test(test_f32_refuses_deep_skeletons),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

@@ -1,0 +1,157 @@
+/* fk_f32.c - whole-clip FK with float32 results (fk.h: fk_frames_f32).
+ *
+ * For outputs that are float32 anyway (the f32 dump, binary frames). The
+ * vector paths compute in float32 with FMA, 8 frames per AVX2 vector or 16
+ * per AVX-512 vector (fk_f32_kernel.h, chosen at run time); the scalar path
+ * is fk_frame's double arithmetic rounded to float32 at the end. Float32
+ * keeps positions within a few 1e-7 of the skeleton's height of the double
+ * path; the accuracy bar (1e-5 x height against the scipy oracle) is tested
+ * on every frame of the shared clips (test_fk.c, fk_oracle.test.mjs).
+ */
+#include <stdint.h>
+#include <string.h>
+
+#include "clip_local.h"
+#include "fk.h"
+#include "fk_block.h"
+#include "quat.h"
+
+/* The polynomial's range: |angle| below this many degrees (float32 holds
+ * such an angle to 6e-5 degree); other lanes take the scalar path. */
+#define FK_F32_ANGLE_LIMIT 1440.0f
+/* 1.5 · 2^23: x + M rounds x to an integer in the low mantissa bits. */
+#define FK_F32_ROUND_MAGIC 12582912.0f
+#define FK_F32_HALF_DEG_TO_RAD ((float)(3.14159265358979323846 / 360.0))
+/* sin x = x + x^3 (S3 + x^2 (S5 + x^2 S7)), cos x = 1 - x^2/2 + x^4 (C4 +
+ * x^2 (C6 + x^2 C8)) on |x| <= pi/4: least-squares fits (relative error of
+ * sin 7e-9, absolute error of cos 3e-10, below float32's rounding). */
+#define FK_F32_S3 (-0.16666653752326965f)
+#define FK_F32_S5 0.00833214819431305f
+#define FK_F32_S7 (-0.00019513911684043705f)
+#define FK_F32_C4 0.04166664555668831f
+#define FK_F32_C6 (-0.001388734090141952f)
+#define FK_F32_C8 2.4435832528979518e-05f
+enum { FK_F32_MAX_CHANNELS = 768 /* more: the scalar path */ };
+
+/* fk_frame's arithmetic in double on a depth stack, rounded to float32 on
+ * store: `count` frames first, first + step, ... (inside the clip), joints in
+ * depth-first order of depth < FK_BLOCK_MAX_DEPTH. */
+static void fk_f32_scalar(const bvh_clip *clip, int first, int count, int step,
+                          float *positions, float *orientations)
+{
+    size_t joints = (size_t)clip->joint_count, channels = (size_t)clip->channel_count;
+    double stack_q[FK_BLOCK_MAX_DEPTH][4], stack_p[FK_BLOCK_MAX_DEPTH][3];
+    int path[FK_BLOCK_MAX_DEPTH];
+    for (int k = 0; k < count; k++) {
+        const double *row = clip->motion + ((size_t)first + (size_t)k * (size_t)step) * channels;
+        float *out_p = positions + (size_t)k * joints * 3;
+        float *out_q = orientations ? orientations + (size_t)k * joints * 4 : NULL;
+        int top = -1;
+        for (int j = 0; j < clip->joint_count; j++) {
+            double r[4], l[3];
+            clip_joint_local(&clip->joints[j], row, r, l);
+            int parent = clip->joints[j].parent;
+            while (top >= 0 && path[top] != parent)
+                top--;
+            top++;
+            path[top] = j;
+            double *p = stack_p[top], *q = stack_q[top];
+            if (parent < 0) {
+                vec3_copy(p, l);
+                quat_copy(q, r);
+            } else {
+                double rotated[3];
+                quat_rotate(rotated, stack_q[top - 1], l);
+                vec3_add(p, stack_p[top - 1], rotated);
+                quat_mul(q, stack_q[top - 1], r);
+            }
+            for (int a = 0; a < 3; a++)
+                out_p[3 * j + a] = (float)p[a];
+            if (out_q)
+                for (int a = 0; a < 4; a++)
+                    out_q[4 * j + a] = (float)q[a];
+        }
+    }
+}
+
+#if defined(__x86_64__) && defined(__GNUC__)
+
+#include <immintrin.h>
+
+#define KW 8
+#define KTARGET __attribute__((target("avx2,fma")))
+#define KNAME(x) x##_avx2
+#define KFMA(a, b, c) ((vf_avx2)_mm256_fmadd_ps((__m256)(a), (__m256)(b), (__m256)(c)))
+#include "fk_f32_kernel.h"
+#undef KW
+#undef KTARGET
+#undef KNAME
+#undef KFMA
+
+#define KW 16
+#define KTARGET __attribute__((target("avx512f")))
+#define KNAME(x) x##_avx512
+#define KFMA(a, b, c) ((vf_avx512)_mm512_fmadd_ps((__m512)(a), (__m512)(b), (__m512)(c)))
+#include "fk_f32_kernel.h"
+#undef KW
+#undef KTARGET
+#undef KNAME
+#undef KFMA
+
+#endif
+
+static int avx512_available(void)
+{
+    return fk_block_avx512_available();
+}
+
+static int f32_path_available(fk_path path)
+{
+    if (path == FK_PATH_AVX512)
+        return avx512_available();
+    return fk_path_available(path);
+}
+
+fk_path fk_path_auto_f32(void)
+{
+    if (avx512_available())
+        return FK_PATH_AVX512;
+    return fk_path_auto();
+}
+
+int fk_frames_f32_on(fk_path path, const bvh_clip *clip, int first, int end, int step,
+                     float *positions, float *orientations)
+{
+    int depth = fk_block_max_depth(clip);
+    if (depth < 0 || depth >= FK_BLOCK_MAX_DEPTH)
+        return BVHD_E_ARGUMENT;
+    int count = fk_range_count(clip, first, end, step);
+    if (count <= 0)
+        return count;
+    if (path == FK_PATH_AUTO)
+        path = fk_path_auto_f32();
+    if (!f32_path_available(path) || clip->channel_count > FK_F32_MAX_CHANNELS)
+        path = FK_PATH_SCALAR;
+    int done = 0;
+#if defined(__x86_64__) && defined(__GNUC__)
+    if (path == FK_PATH_AVX512) {
+        done = count - count % 16;
+        frames_avx512(clip, first, done, step, positions, orientations);
+    } else if (path == FK_PATH_AVX2) {
+        done = count - count % 8;
+        frames_avx2(clip, first, done, step, positions, orientations);
+    }
+#endif
+    size_t joints = (size_t)clip->joint_count;
+    if (done < count)
+        fk_f32_scalar(clip, first + done * step, count - done, step,
+                      positions + (size_t)done * joints * 3,
+                      orientations ? orientations + (size_t)done * joints * 4 : NULL);
+    return count;
+}
+
+int fk_frames_f32(const bvh_clip *clip, int first, int end, int step, float *positions,
+                  float *orientations)
+{
+    return fk_frames_f32_on(FK_PATH_AUTO, clip, first, end, step, positions, orientations);
+}
