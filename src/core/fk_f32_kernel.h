@@ -41,6 +41,85 @@ static inline KTARGET VF KNAME(splat)(float value)
     return v;
 }
 
+/* The 8x8 transpose of rows[0..7] (8 floats each) into cols[0..7]. */
+static inline KTARGET void KNAME(transpose8)(const __m256 rows[8], __m256 cols[8])
+{
+    __m256 t[8], u[8];
+    for (int h = 0; h < 8; h += 4) {
+        t[h + 0] = _mm256_unpacklo_ps(rows[h + 0], rows[h + 1]);
+        t[h + 1] = _mm256_unpackhi_ps(rows[h + 0], rows[h + 1]);
+        t[h + 2] = _mm256_unpacklo_ps(rows[h + 2], rows[h + 3]);
+        t[h + 3] = _mm256_unpackhi_ps(rows[h + 2], rows[h + 3]);
+        u[h + 0] = _mm256_shuffle_ps(t[h + 0], t[h + 2], 0x44); /* columns 0 and 4 */
+        u[h + 1] = _mm256_shuffle_ps(t[h + 0], t[h + 2], 0xEE); /* 1 and 5 */
+        u[h + 2] = _mm256_shuffle_ps(t[h + 1], t[h + 3], 0x44); /* 2 and 6 */
+        u[h + 3] = _mm256_shuffle_ps(t[h + 1], t[h + 3], 0xEE); /* 3 and 7 */
+    }
+    for (int k = 0; k < 4; k++) {
+        cols[k] = _mm256_permute2f128_ps(u[k], u[k + 4], 0x20);
+        cols[k + 4] = _mm256_permute2f128_ps(u[k], u[k + 4], 0x31);
+    }
+}
+
+/* The block's MOTION values as float32, channel-major: lanes[c·KW + i] is
+ * channel c of frame i (rows[i]). 8x8 tiles through registers, the last
+ * channel_count mod 8 channels one by one. */
+static inline KTARGET void KNAME(load_lanes)(const double *const rows[KW], size_t channels,
+                                             float *lanes)
+{
+    size_t c = 0;
+    for (; c + 8 <= channels; c += 8)
+        for (int g = 0; g < KW; g += 8) {
+            __m256 in[8], out[8];
+            for (int i = 0; i < 8; i++) {
+                __m128 lo = _mm256_cvtpd_ps(_mm256_loadu_pd(rows[g + i] + c));
+                __m128 hi = _mm256_cvtpd_ps(_mm256_loadu_pd(rows[g + i] + c + 4));
+                in[i] = _mm256_insertf128_ps(_mm256_castps128_ps256(lo), hi, 1);
+            }
+            KNAME(transpose8)(in, out);
+            for (int k = 0; k < 8; k++)
+                _mm256_storeu_ps(lanes + (c + (size_t)k) * KW + g, out[k]);
+        }
+    for (; c < channels; c++)
+        for (int i = 0; i < KW; i++)
+            lanes[c * KW + (size_t)i] = (float)rows[i][c];
+}
+
+/* Output staging: up to 8 vectors (consecutive floats of every frame's
+ * row, from `column` on) wait here and go out as 8x8 transposed tiles. */
+typedef struct {
+    float rows[8][KW];
+    int count;
+    size_t column;
+} KNAME(tile);
+
+static inline KTARGET void KNAME(tile_flush)(KNAME(tile) *tile, float *const out[KW])
+{
+    if (tile->count == 8) {
+        for (int g = 0; g < KW; g += 8) {
+            __m256 in[8], cols[8];
+            for (int k = 0; k < 8; k++)
+                in[k] = _mm256_loadu_ps(tile->rows[k] + g);
+            KNAME(transpose8)(in, cols);
+            for (int i = 0; i < 8; i++)
+                _mm256_storeu_ps(out[g + i] + tile->column, cols[i]);
+        }
+    } else {
+        for (int i = 0; i < KW; i++)
+            for (int k = 0; k < tile->count; k++)
+                out[i][tile->column + (size_t)k] = tile->rows[k][i];
+    }
+    tile->column += (size_t)tile->count;
+    tile->count = 0;
+}
+
+static inline KTARGET void KNAME(tile_push)(KNAME(tile) *tile, VF value, float *const out[KW])
+{
+    memcpy(tile->rows[tile->count], &value, sizeof value);
+    if (++tile->count == 8)
+        KNAME(tile_flush)(tile, out);
+}
+
 /* sin and cos of half of `angle` (degrees, KW lanes). With n = round(a/180)
  * and d = a - 180 n (|d| <= 90), a/2 = 90 n + d/2: the polynomials give
  * sin and cos of x = d/2 in radians (|x| <= pi/4), and n mod 4 (the low
@@ -89,14 +168,15 @@ static inline KTARGET void KNAME(turn)(VF r[4], int channel, VF s, VF c)
  * KW frames' values of channel c), out_p[i] / out_q[i] frame i's rows
  * (out_q NULL: orientations are not written). Returns nonzero when a lane
  * needs the scalar path. */
-static KTARGET int KNAME(block)(const bvh_clip *clip, const float *lanes, float *out_p[KW],
-                                float *out_q[KW])
+static KTARGET int KNAME(block)(const bvh_clip *clip, const float *lanes,
+                                float *const out_p[KW], float *const out_q[KW])
 {
     KNAME(state) stack[FK_BLOCK_MAX_DEPTH];
     int path[FK_BLOCK_MAX_DEPTH];
     int top = -1;
     VI bad = {0};
     const VF zero = {0}, one = KNAME(splat)(1.0f);
+    KNAME(tile) tile_p = {.count = 0, .column = 0}, tile_q = {.count = 0, .column = 0};
     for (int j = 0; j < clip->joint_count; j++) {
         const bvh_joint *joint = &clip->joints[j];
         /* 1. the local pose */
@@ -161,25 +241,16 @@ static KTARGET int KNAME(block)(const bvh_clip *clip, const float *lanes, float 
             self->q[2] = KFMA(q[3], r[2], KFMA(q[2], r[3], KFMA(q[0], r[1], -(q[1] * r[0]))));
             self->q[3] = KFMA(q[3], r[3], -KFMA(q[0], r[0], KFMA(q[1], r[1], q[2] * r[2])));
         }
-        /* 3. back to one row per frame */
-        float staged[7][KW];
-        memcpy(staged[0], &self->p[0], sizeof self->p[0]);
-        memcpy(staged[1], &self->p[1], sizeof self->p[1]);
-        memcpy(staged[2], &self->p[2], sizeof self->p[2]);
-        for (int i = 0; i < KW; i++) {
-            float *row = out_p[i] + 3 * j;
-            row[0] = staged[0][i]; row[1] = staged[1][i]; row[2] = staged[2][i];
-        }
-        if (out_q) {
+        /* 3. to the frames' rows, through the transposing tiles */
+        for (int a = 0; a < 3; a++)
+            KNAME(tile_push)(&tile_p, self->p[a], out_p);
+        if (out_q)
             for (int a = 0; a < 4; a++)
-                memcpy(staged[3 + a], &self->q[a], sizeof self->q[a]);
-            for (int i = 0; i < KW; i++) {
-                float *row = out_q[i] + 4 * j;
-                row[0] = staged[3][i]; row[1] = staged[4][i];
-                row[2] = staged[5][i]; row[3] = staged[6][i];
-            }
-        }
+                KNAME(tile_push)(&tile_q, self->q[a], out_q);
     }
+    KNAME(tile_flush)(&tile_p, out_p);
+    if (out_q)
+        KNAME(tile_flush)(&tile_q, out_q);
     VI none = {0};
     int any = 0;
     for (int i = 0; i < KW; i++)
@@ -196,14 +267,13 @@ static KTARGET void KNAME(frames)(const bvh_clip *clip, int first, int count, in
     float lanes[FK_F32_MAX_CHANNELS * KW];
     for (int k = 0; k + KW <= count; k += KW) {
         float *out_p[KW], *out_q[KW];
+        const double *rows[KW];
         for (int i = 0; i < KW; i++) {
-            const double *row = clip->motion +
-                                ((size_t)first + (size_t)(k + i) * (size_t)step) * channels;
-            for (size_t c = 0; c < channels; c++)
-                lanes[c * KW + (size_t)i] = (float)row[c];
+            rows[i] = clip->motion + ((size_t)first + (size_t)(k + i) * (size_t)step) * channels;
             out_p[i] = positions + (size_t)(k + i) * joints * 3;
             out_q[i] = orientations ? orientations + (size_t)(k + i) * joints * 4 : NULL;
         }
+        KNAME(load_lanes)(rows, channels, lanes);
         if (KNAME(block)(clip, lanes, out_p, orientations ? out_q : NULL))
             fk_f32_scalar(clip, first + k * step, KW, step, out_p[0], out_q[0]);
     }
