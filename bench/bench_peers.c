@@ -209,12 +209,14 @@ static int ccd(const char *targets_path)
     }
     size_t joints = (size_t)clip->joint_count;
     double out[33 * 7]; /* links <= 32: at most 33 joints */
+    double start[33 * 7]; /* frame 0's local pose: the straight arm */
+    bvh_clip_frame_pose(clip, 0, start, start + joints * 4);
     ik_options options = {.solver = IK_CCD, .max_iterations = (int)iterations_d,
                           .tolerance = tolerance};
     int reached = 0;
     for (int i = 0; i < count; i++) { /* the success count, and the warm-up pass */
         ik_result result = {0};
-        if (ik_solve(chain, &options, clip->local_rotations, clip->local_translations,
+        if (ik_solve(chain, &options, start, start + joints * 4,
                      targets + 3 * i, out, out + joints * 4, &result, &err)) {
             fprintf(stderr, "bench_peers: ik_solve: %s\n", err.message);
             goto done;
@@ -225,7 +227,7 @@ static int ccd(const char *targets_path)
         double t0 = now_ns();
         for (int k = 0; k < repeats; k++) {
             ik_result result = {0};
-            ik_solve(chain, &options, clip->local_rotations, clip->local_translations,
+            ik_solve(chain, &options, start, start + joints * 4,
                      targets + 3 * i, out, out + joints * 4, &result, &err);
         }
         per_solve_us[i] = (now_ns() - t0) * 1e-3 / repeats;
