@@ -482,11 +482,22 @@ static char *bvhf_body(const store_entry *e, int from, int step, int count, size
     ok = ok && wire_bvhf(clip, NULL, from, step, 0, data, WIRE_HEADER_BYTES) == WIRE_HEADER_BYTES;
     if (ok)
         le_put_u32(data + 8, (uint32_t)count);
-    for (int k = 0; ok && k < count; k++) {
-        ok = store_entry_pose(e, from + k * step, pose, pose + joints * 3) == 0;
-        unsigned char *at = data + WIRE_HEADER_BYTES + (size_t)k * joints * 12;
-        ok = ok && wire_f32(pose, joints * 3, at, joints * 12) == joints * 12;
+    /* float32 FK of the whole range (what `bvhd fk --format f32` writes),
+     * else the double FK one frame at a time, rounded */
+    float *fast = ok && count > 0 ? malloc((size_t)count * joints * 3 * sizeof *fast) : NULL;
+    int end = from + (count - 1) * step + 1;
+    if (fast && fk_frames_f32(clip, from, end, step, fast, NULL) == count) {
+        unsigned char *at = data + WIRE_HEADER_BYTES;
+        for (size_t i = 0; i < (size_t)count * joints * 3; i++)
+            le_put_f32(at + 4 * i, fast[i]);
+    } else {
+        for (int k = 0; ok && k < count; k++) {
+            ok = store_entry_pose(e, from + k * step, pose, pose + joints * 3) == 0;
+            unsigned char *at = data + WIRE_HEADER_BYTES + (size_t)k * joints * 12;
+            ok = ok && wire_f32(pose, joints * 3, at, joints * 12) == joints * 12;
+        }
     }
+    free(fast);
     free(pose);
     if (!ok) {
         free(data);

@@ -403,7 +403,7 @@ describe('bvhd serve: every route over HTTP', () => {
     await expectError(await get('/clips/ghost/frames'), 404, 'not_found');
   });
 
-  test('binary frames: the BVHF header, and float32 positions that agree with `bvhd fk --format f32` within 1e-5 x height', async () => {
+  test('binary frames: the BVHF header and float32 positions identical to `bvhd fk --format f32`', async () => {
     for (const clip of clips) {
       const n = clip.info.frames;
       const from = Math.min(1, n - 1);
@@ -426,22 +426,8 @@ describe('bvhd serve: every route over HTTP', () => {
       assert.equal(data.readUInt32LE(28), 0, 'reserved');
       const cli = runBvhd(['fk', clip.file, '--frames', `${from}:${n}:${step}`, '--format', 'f32']);
       assert.equal(cli.status, 0, cli.stderr);
-      // the CLI's f32 dump is fk_frames_f32 (float32 FK), the server's BVHF the
-      // double FK rounded: both within the oracle's bar of 1e-5 x height
-      assert.equal(cli.stdout.length, data.length - 32, clip.id);
-      const rest = runJson(['fk', clip.file, '--rest']).frames[0].positions;
-      const extent = (a) => Math.max(...rest.map((p) => p[a])) - Math.min(...rest.map((p) => p[a]));
-      const height = extent(1) > 1e-9 ? extent(1) : Math.max(extent(0), extent(1), extent(2));
-      let worst = 0;
-      for (let i = 0; i < count * joints; i++) {
-        let d = 0;
-        for (let a = 0; a < 3; a++) {
-          const e = data.readFloatLE(32 + (i * 3 + a) * 4) - cli.stdout.readFloatLE((i * 3 + a) * 4);
-          d += e * e;
-        }
-        worst = Math.max(worst, Math.sqrt(d));
-      }
-      assert.ok(worst <= 1e-5 * height, `${clip.id}: positions differ from bvhd fk --format f32 by ${worst} (height ${height})`);
+      // both are fk_frames_f32 (float32 FK), whatever the frame split
+      assert.ok(data.subarray(32).equals(cli.stdout), `${clip.id}: positions differ from bvhd fk --format f32`);
     }
     // the limit holds for the binary form too
     const many = clips.find((c) => c.info.frames > FRAME_LIMIT);
