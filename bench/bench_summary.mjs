@@ -165,7 +165,7 @@ function checkAccuracy() {
 
 const perRound = {
   bvhdWholeS: [], threeWholeS: [], wholeRatio: [],
-  bvhdFk: [], threeFk: [], numpyFk: [], fkVsThree: [], fkVsNumpy: [],
+  bvhdFk: [], bvhdFkDouble: [], threeFk: [], numpyFk: [], fkVsThree: [], fkVsNumpy: [],
   warm: [], cold: [], strtod: [], parseRatio: [], parseScope: null,
   bvhdCcd: [], threeCcd: [], ccdRatio: [], bvhdSuccess: [], threeSuccess: [],
 };
@@ -203,7 +203,11 @@ function roundFk(order) {
     bvhd: () => {
       const r = run('fk', [path.join(benchBuild, 'bench_core'), clip]);
       const s = fields(r.out, 'SUMMARY core');
-      return r.status === 0 && s ? 1e3 / s.fk_ns_per_joint : null;
+      if (r.status !== 0 || !s) return null;
+      // the whole-clip path (float32, positions and orientations, as three.js's
+      // float32 matrices) is the row; the double per-frame path is kept beside it
+      perRound.bvhdFkDouble.push(1e3 / s.fk_ns_per_joint);
+      return 1e3 / (s.fk_f32_ns_per_joint || s.fk_ns_per_joint);
     },
     three: () => fields(run('fk', ['node', 'bench/peer_three.mjs', 'fk', clip]).out, 'RESULT three_fk')?.mjt_per_s ?? null,
     numpy: () => fields(run('fk', [python, 'bench/peer_numpy.py', 'fk', clip]).out, 'RESULT numpy_fk')?.mjt_per_s ?? null,
@@ -360,9 +364,10 @@ if (haveCorpus) {
   row('whole process: parse + FK, all frames, f32 out (ms)',
     fmt(m('bvhdWholeS') * 1e3, 0), `three.js ${fmt(m('threeWholeS') * 1e3, 0)}`, x(m('wholeRatio')),
     '>= 20x three.js', verdictOf(n ? m('wholeRatio') >= 20 : null));
-  row('FK, one core (M joint-transforms/s)', fmt(m('bvhdFk')), `three.js ${fmt(m('threeFk'), 2)}`,
+  row('FK, one core, float32 whole clip (M joint-transforms/s)', fmt(m('bvhdFk')), `three.js ${fmt(m('threeFk'), 2)}`,
     x(m('fkVsThree')), '>= 400 M/s', verdictOf(perRound.bvhdFk.length ? m('bvhdFk') >= 400 : null));
   row('', '', `numpy/scipy ${fmt(m('numpyFk'), 2)}`, x(m('fkVsNumpy')), '', '');
+  row('FK, double per-frame path (M/s)', fmt(m('bvhdFkDouble')), '', '', '', '');
   row(`parse warm MB/s${quick ? ' (longest clip only)' : ''}`, fmt(m('warm')), `strtod reader ${fmt(m('strtod'))}`,
     x(m('parseRatio'), 2), '>= 600 MB/s', verdictOf(perRound.warm.length ? m('warm') >= 600 : null));
   row('parse cold MB/s', fmt(m('cold')), '', '', '>= 300 MB/s', verdictOf(perRound.cold.length ? m('cold') >= 300 : null));
