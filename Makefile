@@ -3,6 +3,7 @@
 #   make          build build/bvhd (optimised)
 #   make test     build everything with AddressSanitizer + UBSan and run every test
 #   make bench    build optimised benchmarks and run them on the shared clips
+#   make tsan     build build/tsan/bvhd under ThreadSanitizer (make test runs it too)
 #   make clean    remove build/
 #   make install  install bvhd, its viewer, default config, default clip and
 #                 systemd unit (PREFIX, SYSCONFDIR, LOCALSTATEDIR, DESTDIR below)
@@ -21,6 +22,8 @@ PKGS    := libmicrohttpd jansson libwebsockets liblo
 WARN    := -std=c11 -D_POSIX_C_SOURCE=200809L -D_DEFAULT_SOURCE -Wall -Wextra -Werror
 OPT     := -O2 -g
 SAN     := -O1 -g -fno-omit-frame-pointer -fsanitize=address,undefined -fno-sanitize-recover=undefined
+# make tsan: the daemon under ThreadSanitizer (docs/RELIABILITY.md)
+TSAN    := -O1 -g -fno-omit-frame-pointer -fsanitize=thread
 
 CORE_SRC := $(wildcard src/core/*.c)
 API_SRC  := $(wildcard src/api/*.c)
@@ -38,7 +41,7 @@ export BVHD_SHARED_BVH
 run: $(BUILD)/bvhd
 	$(BUILD)/bvhd serve --config config/bvhd.json
 
-.PHONY: run fuzz all test unit-test api-test e2e-test dtoa-long bench clean deps test-deps install uninstall FORCE
+.PHONY: run fuzz tsan all test unit-test api-test e2e-test dtoa-long bench clean deps test-deps install uninstall FORCE
 .DEFAULT_GOAL := all
 # keep the objects of test binaries between runs
 .SECONDARY:
@@ -71,6 +74,11 @@ $(BUILD)/san/%.o: %.c | test-deps
 
 rel_objs = $(patsubst %.c,$(BUILD)/rel/%.o,$(1))
 san_objs = $(patsubst %.c,$(BUILD)/san/%.o,$(1))
+tsan_objs = $(patsubst %.c,$(BUILD)/tsan/%.o,$(1))
+$(BUILD)/tsan/%.o: %.c | deps
+	@mkdir -p $(dir $@)
+	@$(if $(Q),echo "  CC tsan $<")
+	$(Q)$(CC) $(WARN) $(TSAN) $(PKG_CFLAGS) -Isrc -MMD -MP -c $< -o $@
 
 # ---- the program -------------------------------------------------------------
 $(BUILD)/bvhd: $(call rel_objs,$(CORE_SRC) $(API_SRC) $(SERVER_SRC) $(CLI_SRC))
@@ -80,6 +88,13 @@ $(BUILD)/bvhd: $(call rel_objs,$(CORE_SRC) $(API_SRC) $(SERVER_SRC) $(CLI_SRC))
 $(BUILD)/san/bvhd: $(call san_objs,$(CORE_SRC) $(API_SRC) $(SERVER_SRC) $(CLI_SRC))
 	@$(if $(Q),echo "  LD san  $@")
 	$(Q)$(CC) $(SAN) $^ $(PKG_LIBS) -lpthread -lm -o $@
+
+# the daemon under ThreadSanitizer: tests/e2e/race.test.mjs runs it (BVHD_TSAN_BIN)
+$(BUILD)/tsan/bvhd: $(call tsan_objs,$(CORE_SRC) $(API_SRC) $(SERVER_SRC) $(CLI_SRC))
+	@$(if $(Q),echo "  LD tsan $@")
+	$(Q)$(CC) $(TSAN) $^ $(PKG_LIBS) -lpthread -lm -o $@
+
+tsan: $(BUILD)/tsan/bvhd
 
 # ---- unit tests of the core: cmocka, libc and libm only ------------------------
 UNIT_BINS := $(patsubst tests/unit/%.c,$(BUILD)/san/tests/unit/%,$(UNIT_SRC))
@@ -115,8 +130,9 @@ unit-test: test-deps $(UNIT_BINS) $(API_TEST_BINS)
 dtoa-long: test-deps $(BUILD)/san/tests/api/test_dtoa
 	BVHD_DTOA_SCALE=50 $(BUILD)/san/tests/api/test_dtoa
 
-e2e-test: test-deps $(BUILD)/san/bvhd
-	BVHD_BIN=$(abspath $(BUILD)/san/bvhd) node --test tests/e2e/
+e2e-test: test-deps $(BUILD)/san/bvhd $(BUILD)/tsan/bvhd
+	BVHD_BIN=$(abspath $(BUILD)/san/bvhd) BVHD_TSAN_BIN=$(abspath $(BUILD)/tsan/bvhd) \
+	    node --test tests/e2e/
 
 test: unit-test e2e-test
 

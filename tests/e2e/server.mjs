@@ -24,10 +24,10 @@ function serverEnv(env) {
   return { ...out, ...env };
 }
 
-// Spawn `bvhd serve ARGS`, remembered in `live` until it exits, its stderr
-// as text.
-function spawnServe(args, env, cwd) {
-  const child = spawn(bvhdBin, ['serve', ...args], {
+// Spawn `bvhd serve ARGS` (`bin`: another build of bvhd), remembered in
+// `live` until it exits, its stderr as text.
+function spawnServe(args, env, cwd, bin = bvhdBin) {
+  const child = spawn(bin, ['serve', ...args], {
     cwd,
     env: serverEnv(env),
     stdio: ['ignore', 'ignore', 'pipe'],
@@ -57,8 +57,9 @@ function exitOf(child, ms) {
 // where log() is everything written to stderr so far and stop() sends
 // SIGTERM and resolves with {code, signal, log} once the daemon has exited.
 // Rejects (after killing the child) when the daemon exits or stays silent.
-export async function startServer({ args = [], env = {}, cwd, timeoutMs = 20000 } = {}) {
-  const child = spawnServe(args, env, cwd);
+// `bin` runs another build (the ThreadSanitizer one) instead of BVHD_BIN's.
+export async function startServer({ args = [], env = {}, cwd, timeoutMs = 20000, bin } = {}) {
+  const child = spawnServe(args, env, cwd, bin);
   let stderr = '';
   const waiters = new Set();
   child.stderr.on('data', (chunk) => {
