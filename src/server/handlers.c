@@ -227,9 +227,12 @@ static bool authorized(const handler_context *ctx, const http_request *request,
     if (header && strncasecmp(header, "Bearer ", 7) == 0) {
         const char *given = header + 7;
         size_t have = strlen(given);
-        unsigned char diff = (unsigned char)(have != want);
-        for (size_t i = 0; i < want; i++) /* constant time in the token's length */
-            diff |= (unsigned char)(token[i] ^ (i < have ? given[i] : 0));
+        /* every byte of the token's buffer, whatever the token's length or
+         * the guess: the time tells neither how much of the guess matched
+         * nor how long the token is; no early exit (volatile) */
+        volatile unsigned char diff = (unsigned char)(have != want);
+        for (size_t i = 0; i < sizeof ctx->cfg->admin_token; i++)
+            diff |= (unsigned char)((i < want ? token[i] : 0) ^ (i < have ? given[i] : 0));
         ok = diff == 0;
     }
     if (!ok) {
