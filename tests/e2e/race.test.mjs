@@ -3,7 +3,8 @@
 // One scenario (docs/RELIABILITY.md), run for BVHD_RACE_SECONDS (default
 // 10) against the ThreadSanitizer build (BVHD_TSAN_BIN, build/tsan/bvhd)
 // and against the AddressSanitizer build make test passes in (BVHD_BIN):
-//   - readers of frames (one, a range, binary), poses, info and /clips;
+//   - readers of frames (one, a range, binary), poses, info, /clips and
+//     /metrics (the stream's client list);
 //   - POST /ik on the clips being replaced;
 //   - 50 WebSocket streams, half with IK on, that subscribe, seek, pause,
 //     turn IK on and off and change clips;
@@ -26,7 +27,7 @@ import { fetchWithTimeout, startServer, stopAll } from './server.mjs';
 
 const RACE_SECONDS = Number(process.env.BVHD_RACE_SECONDS || 10);
 const STREAMS = 50;
-const READERS = 6;
+const READERS = 8;
 const TOKEN = 'race-token-5f2c9e';
 const tsanBin = process.env.BVHD_TSAN_BIN || null;
 const SANITIZER_REPORT = /WARNING: ThreadSanitizer|ThreadSanitizer:|AddressSanitizer|LeakSanitizer|runtime error:/;
@@ -177,7 +178,7 @@ function bvhfCheck(body) {
 async function reader(base, problems, stats, until) {
   while (Date.now() < until) {
     const id = pick(IDS);
-    const kind = Math.floor(Math.random() * 7);
+    const kind = Math.floor(Math.random() * 8);
     if (kind === 0) {
       await request(base, problems, stats, 'frame', `/clips/${id}/frames/${Math.floor(Math.random() * 130)}`, {},
         [200, 404], jsonCheck(frameProblem));
@@ -202,9 +203,13 @@ async function reader(base, problems, stats, until) {
           target: [Math.random() * 20, 5 + Math.random() * 20, Math.random() * 20],
           solver: pick(['ccd', 'fabrik', 'dls', 'two_bone']), iterations: 30 }),
       }, [200, 400, 404], jsonCheck((v) => (v.clip === id && Array.isArray(v.channels) ? frameProblem(v.frame) : 'not an IK result')));
-    } else {
+    } else if (kind === 6) {
       await request(base, problems, stats, 'list', '/clips', {}, [200],
         jsonCheck((v) => (Array.isArray(v.clips) ? null : 'no clips')));
+    } else {
+      // the stream's per-client counters, read while the service thread adds and removes clients
+      await request(base, problems, stats, 'metrics', '/metrics', {}, [200],
+        (body) => (/bvhd_websocket_clients \d+/.test(body.toString()) ? null : 'no bvhd_websocket_clients'));
     }
   }
 }
