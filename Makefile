@@ -3,7 +3,8 @@
 #   make          build build/bvhd (optimised)
 #   make test     build everything with AddressSanitizer + UBSan and run every test
 #   make bench    build optimised benchmarks and run them on the shared clips
-#   make tsan     build build/tsan/bvhd under ThreadSanitizer (make test runs it too)
+#   make tsan     build build/tsan/bvhd under ThreadSanitizer
+#   make race-test  the race scenario under TSan and ASan (make test runs it too)
 #   make clean    remove build/
 #   make install  install bvhd, its viewer, default config, default clip and
 #                 systemd unit (PREFIX, SYSCONFDIR, LOCALSTATEDIR, DESTDIR below)
@@ -41,7 +42,7 @@ export BVHD_SHARED_BVH
 run: $(BUILD)/bvhd
 	$(BUILD)/bvhd serve --config config/bvhd.json
 
-.PHONY: run fuzz tsan all test unit-test api-test e2e-test dtoa-long bench clean deps test-deps install uninstall FORCE
+.PHONY: run fuzz tsan race-test all test unit-test api-test e2e-test dtoa-long bench clean deps test-deps install uninstall FORCE
 .DEFAULT_GOAL := all
 # keep the objects of test binaries between runs
 .SECONDARY:
@@ -130,9 +131,17 @@ unit-test: test-deps $(UNIT_BINS) $(API_TEST_BINS)
 dtoa-long: test-deps $(BUILD)/san/tests/api/test_dtoa
 	BVHD_DTOA_SCALE=50 $(BUILD)/san/tests/api/test_dtoa
 
+# The race scenario (tests/e2e/race.test.mjs, docs/RELIABILITY.md) runs
+# alone, after the other files: its load would disturb their timing.
+RACE_TEST = BVHD_RACE=1 BVHD_BIN=$(abspath $(BUILD)/san/bvhd) \
+	    BVHD_TSAN_BIN=$(abspath $(BUILD)/tsan/bvhd) node --test tests/e2e/race.test.mjs
+
 e2e-test: test-deps $(BUILD)/san/bvhd $(BUILD)/tsan/bvhd
-	BVHD_BIN=$(abspath $(BUILD)/san/bvhd) BVHD_TSAN_BIN=$(abspath $(BUILD)/tsan/bvhd) \
-	    node --test tests/e2e/
+	BVHD_BIN=$(abspath $(BUILD)/san/bvhd) node --test tests/e2e/
+	$(RACE_TEST)
+
+race-test: test-deps $(BUILD)/san/bvhd $(BUILD)/tsan/bvhd
+	$(RACE_TEST)
 
 test: unit-test e2e-test
 

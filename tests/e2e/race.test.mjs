@@ -1,6 +1,6 @@
 // race.test.mjs - every kind of thread at once, against a race detector.
 //
-// One scenario (docs/RELIABILITY.md), run for BVHD_RACE_SECONDS (default
+// One scenario (docs/RELIABILITY.md; BVHD_RACE=1 runs it), for BVHD_RACE_SECONDS (default
 // 10) against the ThreadSanitizer build (BVHD_TSAN_BIN, build/tsan/bvhd)
 // and against the AddressSanitizer build make test passes in (BVHD_BIN):
 //   - readers of frames (one, a range, binary), poses, info, /clips and
@@ -362,7 +362,12 @@ async function runScenario(bin, env) {
   return stats;
 }
 
-describe('threads and state changes at once', { concurrency: false }, () => {
+// Run alone (make race-test; make e2e-test runs it after the other files):
+// its load would disturb the timing of the tests running beside it.
+const raceSkip = process.env.BVHD_RACE === '1' ? false
+  : 'run alone by make race-test / make e2e-test (BVHD_RACE=1), not beside the other e2e files';
+
+describe('threads and state changes at once', { concurrency: false, skip: raceSkip }, () => {
   after(stopAll);
 
   const tsanSkip = tsanBin ? false
