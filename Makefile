@@ -38,7 +38,7 @@ export BVHD_SHARED_BVH
 run: $(BUILD)/bvhd
 	$(BUILD)/bvhd serve --config config/bvhd.json
 
-.PHONY: run fuzz all test unit-test api-test e2e-test bench clean deps test-deps install uninstall FORCE
+.PHONY: run fuzz fuzz-smoke all test unit-test api-test e2e-test bench clean deps test-deps install uninstall FORCE
 .DEFAULT_GOAL := all
 # keep the objects of test binaries between runs
 .SECONDARY:
@@ -113,7 +113,7 @@ unit-test: test-deps $(UNIT_BINS) $(API_TEST_BINS)
 e2e-test: test-deps $(BUILD)/san/bvhd
 	BVHD_BIN=$(abspath $(BUILD)/san/bvhd) node --test tests/e2e/
 
-test: unit-test e2e-test
+test: unit-test fuzz-smoke e2e-test
 
 # ---- benchmarks ----------------------------------------------------------------
 $(BUILD)/bench/bench_core: bench/bench_core.c $(call rel_objs,$(CORE_SRC))
@@ -234,17 +234,64 @@ uninstall: $(BUILD)/inst/bvhd.json
 	    '$(DESTDIR)$(CLIPSDIR)' '$(DESTDIR)$(LOCALSTATEDIR)/lib/bvhd'; do \
 	    if [ -d "$$d" ]; then rmdir "$$d" 2>/dev/null || echo "  kept $$d: not empty"; fi; done
 
-# ---- fuzzing (clang + libFuzzer; not part of make test) -------------------------
+# ---- fuzzing: clang + libFuzzer + ASan + UBSan ------------------------------------
+# One harness per decoder (tests/fuzz/*.c, each says what its input is):
+#   bvh_parse  the BVH parser            request   query strings, POST /ik and
+#   config     the config loader                   retarget bodies, stream messages
+#   keyframes  the keyframe spec decoder session   the stream protocol, sequences of
+#                                                  messages, clip replacements between
+# Seeds: tests/fuzz/corpus/NAME/ (committed); what a run adds goes to
+# build/fuzz/corpus/NAME/, crashes to build/fuzz/crash-NAME-*. Every crash
+# found is kept in tests/data/fuzz/NAME/ and replayed, with the seeds, by
+# tests/api/test_fuzz_replay.c under make unit-test (gcc, ASan + UBSan).
+#   make fuzz         each harness for FUZZ_SECONDS (60)
+#   make fuzz-smoke   each for FUZZ_SMOKE_SECONDS (12): part of make test
+# The objects are built with -Wall -Wextra but without -Werror: clang's
+# warnings differ from gcc's, and the gcc build already enforces them.
+FUZZ_CC      ?= clang
 FUZZ_SECONDS ?= 60
-$(BUILD)/fuzz/fuzz_bvh_parse: tests/fuzz/fuzz_bvh_parse.c $(CORE_SRC)
-	@mkdir -p $(dir $@)
-	clang -std=c11 -D_POSIX_C_SOURCE=200809L -D_DEFAULT_SOURCE -g -O1 \
-	    -fsanitize=fuzzer,address,undefined -Isrc $^ -lm -o $@
+FUZZ_SMOKE_SECONDS ?= 12
+FUZZ_NAMES   := bvh_parse request config keyframes session
+FUZZ_CFLAGS  := -std=c11 -D_POSIX_C_SOURCE=200809L -D_DEFAULT_SOURCE -Wall -Wextra \
+                -g -O1 -fno-omit-frame-pointer -fsanitize=address,undefined \
+                -fno-sanitize-recover=undefined
+FUZZ_BINS    := $(patsubst %,$(BUILD)/fuzz/fuzz_%,$(FUZZ_NAMES))
+FUZZ_RUN_OPTIONS := -max_len=65536 -timeout=20 -rss_limit_mb=2048 -print_final_stats=1
 
-fuzz: $(BUILD)/fuzz/fuzz_bvh_parse
-	@mkdir -p $(BUILD)/fuzz/corpus
-	$(BUILD)/fuzz/fuzz_bvh_parse -max_total_time=$(FUZZ_SECONDS) -max_len=65536 \
-	    $(BUILD)/fuzz/corpus tests/fuzz/corpus tests/data/malformed
+fuzz_objs = $(patsubst %.c,$(BUILD)/fuzz/obj/%.o,$(1))
+$(BUILD)/fuzz/obj/%.o: %.c | test-deps
+	@mkdir -p $(dir $@)
+	@$(if $(Q),echo "  CC fuzz $<")
+	$(Q)$(FUZZ_CC) $(FUZZ_CFLAGS) -fsanitize=fuzzer-no-link $(PKG_CFLAGS) -Isrc -Itests/fuzz \
+	    -MMD -MP -c $< -o $@
+
+FUZZ_SERVER_SRC := $(CORE_SRC) $(API_SRC) $(SOCKETLESS_SRC)
+$(BUILD)/fuzz/fuzz_bvh_parse: $(call fuzz_objs,tests/fuzz/fuzz_bvh_parse.c $(CORE_SRC))
+$(BUILD)/fuzz/fuzz_request: $(call fuzz_objs,tests/fuzz/fuzz_request.c $(CORE_SRC) $(API_SRC))
+$(BUILD)/fuzz/fuzz_config: $(call fuzz_objs,tests/fuzz/fuzz_config.c $(FUZZ_SERVER_SRC))
+$(BUILD)/fuzz/fuzz_session: $(call fuzz_objs,tests/fuzz/fuzz_session.c $(FUZZ_SERVER_SRC))
+$(BUILD)/fuzz/fuzz_keyframes: $(call fuzz_objs,tests/fuzz/fuzz_keyframes.c src/cli/cli.c $(FUZZ_SERVER_SRC))
+$(FUZZ_BINS):
+	@$(if $(Q),echo "  LD fuzz $@")
+	$(Q)$(FUZZ_CC) $(FUZZ_CFLAGS) -fsanitize=fuzzer $^ $(PKG_LIBS) -lpthread -lm -o $@
+
+# run_fuzzer NAME SECONDS: fails on a crash, a leak, a timeout or a failed check
+define run_fuzzer
+	@mkdir -p $(BUILD)/fuzz/corpus/$(1)
+	@echo "== fuzz_$(1) for $(2) s"
+	ASAN_OPTIONS=detect_leaks=1 UBSAN_OPTIONS=print_stacktrace=1 $(BUILD)/fuzz/fuzz_$(1) \
+	    $(FUZZ_RUN_OPTIONS) -max_total_time=$(2) -close_fd_mask=1 \
+	    -artifact_prefix=$(BUILD)/fuzz/crash-$(1)- $(BUILD)/fuzz/corpus/$(1) tests/fuzz/corpus/$(1) \
+	    $(wildcard tests/data/fuzz/$(1)) $(if $(filter bvh_parse,$(1)),tests/data/malformed)
+endef
+
+fuzz: $(FUZZ_BINS)
+	$(foreach name,$(FUZZ_NAMES),$(call run_fuzzer,$(name),$(FUZZ_SECONDS))
+	)
+
+fuzz-smoke: $(FUZZ_BINS)
+	$(foreach name,$(FUZZ_NAMES),$(call run_fuzzer,$(name),$(FUZZ_SMOKE_SECONDS))
+	)
 
 clean:
 	rm -rf $(BUILD)

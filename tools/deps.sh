@@ -7,7 +7,8 @@
 #                               cmocka, oscdump (liblo-tools), node and npm,
 #                               the npm packages of package-lock.json,
 #                               chromium, nginx, openssl,
-#                               curl, systemd-analyze, git, ca-certificates
+#                               curl, systemd-analyze, git, ca-certificates,
+#                               clang (libFuzzer: make fuzz-smoke, make fuzz)
 #
 # Every check is local (a program on PATH, a pkg-config module, a file), so
 # when everything is present this runs no apt-get and touches no network.
@@ -65,6 +66,7 @@ if [ "$group" = test ]; then
     have systemd-analyze || add systemd
     have git || add git
     [ -f /etc/ssl/certs/ca-certificates.crt ] || add ca-certificates
+    have clang || add clang
 fi
 
 if [ -n "$missing" ]; then
