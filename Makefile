@@ -97,6 +97,12 @@ $(BUILD)/san/tests/api/%: $(BUILD)/san/tests/api/%.o $(BUILD)/san/tests/api/supp
 	@$(if $(Q),echo "  LD san  $@")
 	$(Q)$(CC) $(SAN) -Wl,--wrap=realloc $^ $(CMOCKA_LIBS) $(PKG_LIBS) -lpthread -lm -o $@
 
+# The fuzz harnesses replayed on their seeds and found inputs: the keyframe
+# harness includes src/cli/cmd_keyframes.c, which needs cli.c.
+$(BUILD)/san/tests/api/test_fuzz_replay: $(BUILD)/san/tests/api/test_fuzz_replay.o $(BUILD)/san/tests/api/support.o $(call san_objs,$(CORE_SRC) $(API_SRC) $(SOCKETLESS_SRC) src/cli/cli.c)
+	@$(if $(Q),echo "  LD san  $@")
+	$(Q)$(CC) $(SAN) -Wl,--wrap=realloc $^ $(CMOCKA_LIBS) $(PKG_LIBS) -lpthread -lm -o $@
+
 # The support file is shared by unit tests, it is not a test itself.
 $(BUILD)/san/tests/unit/support.o: tests/unit/support.c tests/unit/support.h | test-deps
 	@mkdir -p $(dir $@)

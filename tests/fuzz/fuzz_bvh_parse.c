@@ -4,7 +4,8 @@
  * and a message, or load a clip that FK, sampling, the writer and a second
  * parse all accept; the writer's text must read back to the same channel
  * values. Build and run with `make fuzz` (clang, -fsanitize=fuzzer,address,
- * undefined); tests/fuzz/corpus/ seeds it. */
+ * undefined); tests/fuzz/corpus/bvh_parse/ and tests/data/malformed/ seed it;
+ * tests/api/test_fuzz_replay.c replays the seeds and tests/data/fuzz/bvh_parse/. */
 #include <math.h>
 #include <stdint.h>
 #include <stdlib.h>
@@ -14,9 +15,8 @@
 #include "core/fk.h"
 #include "core/sample.h"
 
-int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size);
-
-int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
+int fuzz_bvh_parse_one(const uint8_t *data, size_t size);
+int fuzz_bvh_parse_one(const uint8_t *data, size_t size)
 {
     bvh_parse_options options = {.max_joints = 256, .max_depth = 256,
                                  .max_motion_bytes = (size_t)64 << 20};
@@ -66,3 +66,11 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     bvh_clip_free(clip);
     return 0;
 }
+
+#ifndef BVHD_FUZZ_REPLAY
+int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size);
+int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
+{
+    return fuzz_bvh_parse_one(data, size);
+}
+#endif
