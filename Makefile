@@ -262,7 +262,9 @@ FUZZ_CFLAGS  := -std=c11 -D_POSIX_C_SOURCE=200809L -D_DEFAULT_SOURCE -Wall -Wext
                 -g -O1 -fno-omit-frame-pointer -fsanitize=address,undefined \
                 -fno-sanitize-recover=undefined
 FUZZ_BINS    := $(patsubst %,$(BUILD)/fuzz/fuzz_%,$(FUZZ_NAMES))
-FUZZ_RUN_OPTIONS := -max_len=65536 -timeout=20 -rss_limit_mb=2048 -print_final_stats=1
+FUZZ_RUN_OPTIONS := -timeout=20 -rss_limit_mb=2048 -print_final_stats=1
+# sequences of the session harness reach their length at once (a few dozen steps)
+fuzz_len = $(if $(filter session,$(1)),-max_len=4096 -len_control=0,-max_len=65536)
 
 fuzz_objs = $(patsubst %.c,$(BUILD)/fuzz/obj/%.o,$(1))
 $(BUILD)/fuzz/obj/%.o: %.c | test-deps
@@ -286,7 +288,7 @@ define run_fuzzer
 	@mkdir -p $(BUILD)/fuzz/corpus/$(1)
 	@echo "== fuzz_$(1) for $(2) s"
 	ASAN_OPTIONS=detect_leaks=1 UBSAN_OPTIONS=print_stacktrace=1 $(BUILD)/fuzz/fuzz_$(1) \
-	    $(FUZZ_RUN_OPTIONS) -max_total_time=$(2) -close_fd_mask=1 \
+	    $(FUZZ_RUN_OPTIONS) $(call fuzz_len,$(1)) -max_total_time=$(2) -close_fd_mask=1 \
 	    -artifact_prefix=$(BUILD)/fuzz/crash-$(1)- $(BUILD)/fuzz/corpus/$(1) tests/fuzz/corpus/$(1) \
 	    $(wildcard tests/data/fuzz/$(1)) $(if $(filter bvh_parse,$(1)),tests/data/malformed)
 endef
