@@ -51,11 +51,17 @@ static int replay_dir(const char *dir, fuzz_one one)
     for (int i = 0; i < count; i++) {
         char path[1024];
         snprintf(path, sizeof path, "%s/%s", dir, names[i]);
-        char *data;
+        char *text;
         size_t length;
-        if (files_read_all(path, &data, &length))
+        if (files_read_all(path, &text, &length))
             fail_msg("cannot read %s", path);
-        one((const uint8_t *)data, length);
+        /* an exact-size copy, as libFuzzer gives: a read past the end is
+         * ASan's to see, not hidden by a NUL or slack after the text */
+        uint8_t *data = malloc(length ? length : 1);
+        assert_non_null(data);
+        memcpy(data, text, length);
+        free(text);
+        one(data, length);
         free(data);
         free(names[i]);
     }
