@@ -173,15 +173,40 @@ static void fuzz_session_load_humanoid(void)
     free(text);
 }
 
-/* Publish clip `which` under `id` (nothing when it does not parse). */
+/* Clip `which`, parsed once per process: each publish is a copy made with
+ * bvh_clip_new (parsing the humanoid at every !r4 was 40% of the time). */
+static bvh_clip *fuzz_session_parsed[FUZZ_CLIP_COUNT + 1];
+
+static bvh_clip *fuzz_session_clip(int which)
+{
+    which %= FUZZ_CLIP_COUNT + 1;
+    if (fuzz_session_parsed[which] == NULL) {
+        const char *text = which < FUZZ_CLIP_COUNT ? fuzz_clip_texts[which] : fuzz_session_humanoid;
+        bvhd_error err = {0};
+        if (text == NULL || bvh_parse(text, strlen(text), NULL, &fuzz_session_parsed[which], &err))
+            return NULL;
+    }
+    const bvh_clip *parsed = fuzz_session_parsed[which];
+    bvh_clip *copy = NULL;
+    bvhd_error err = {0};
+    if (bvh_clip_new(parsed->joints, parsed->joint_count, parsed->frame_count,
+                     parsed->frame_time_s, &copy, &err))
+        return NULL;
+    if (parsed->frame_count > 0 && parsed->channel_count > 0)
+        memcpy(copy->motion, parsed->motion,
+               (size_t)parsed->frame_count * (size_t)parsed->channel_count * sizeof *copy->motion);
+    if (bvh_clip_derive(copy, &err)) {
+        bvh_clip_free(copy);
+        return NULL;
+    }
+    return copy;
+}
+
+/* Publish clip `which` under `id` (nothing when it is missing). */
 static void fuzz_session_publish(store *clips, const char *id, int which)
 {
-    const char *text = which % (FUZZ_CLIP_COUNT + 1) < FUZZ_CLIP_COUNT
-                           ? fuzz_clip_texts[which % (FUZZ_CLIP_COUNT + 1)]
-                           : fuzz_session_humanoid;
-    bvh_clip *clip = NULL;
-    bvhd_error err = {0};
-    if (text == NULL || bvh_parse(text, strlen(text), NULL, &clip, &err))
+    bvh_clip *clip = fuzz_session_clip(which);
+    if (clip == NULL)
         return;
     store_entry *entry = store_entry_new(id, clip, 7);
     if (entry && store_publish(clips, entry))
