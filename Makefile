@@ -263,8 +263,7 @@ FUZZ_CFLAGS  := -std=c11 -D_POSIX_C_SOURCE=200809L -D_DEFAULT_SOURCE -Wall -Wext
                 -fno-sanitize-recover=undefined
 FUZZ_BINS    := $(patsubst %,$(BUILD)/fuzz/fuzz_%,$(FUZZ_NAMES))
 FUZZ_RUN_OPTIONS := -timeout=20 -rss_limit_mb=2048 -print_final_stats=1
-# sequences of the session harness reach their length at once (a few dozen steps)
-fuzz_len = $(if $(filter session,$(1)),-max_len=4096 -len_control=0,-max_len=65536)
+# sequences of the session harness reach their length (4096) at once
 
 fuzz_objs = $(patsubst %.c,$(BUILD)/fuzz/obj/%.o,$(1))
 $(BUILD)/fuzz/obj/%.o: %.c | test-deps
@@ -283,23 +282,29 @@ $(FUZZ_BINS):
 	@$(if $(Q),echo "  LD fuzz $@")
 	$(Q)$(FUZZ_CC) $(FUZZ_CFLAGS) -fsanitize=fuzzer $^ $(PKG_LIBS) -lpthread -lm -o $@
 
-# run_fuzzer NAME SECONDS: fails on a crash, a leak, a timeout or a failed check
-define run_fuzzer
-	@mkdir -p $(BUILD)/fuzz/corpus/$(1)
-	@echo "== fuzz_$(1) for $(2) s"
-	ASAN_OPTIONS=detect_leaks=1 UBSAN_OPTIONS=print_stacktrace=1 $(BUILD)/fuzz/fuzz_$(1) \
-	    $(FUZZ_RUN_OPTIONS) $(call fuzz_len,$(1)) -max_total_time=$(2) -close_fd_mask=1 \
-	    -artifact_prefix=$(BUILD)/fuzz/crash-$(1)- $(BUILD)/fuzz/corpus/$(1) tests/fuzz/corpus/$(1) \
-	    $(wildcard tests/data/fuzz/$(1)) $(if $(filter bvh_parse,$(1)),tests/data/malformed)
-endef
+# run_fuzzers SECONDS: each harness in turn; fails on a crash, a leak, a
+# timeout or a failed check (the input is in build/fuzz/crash-NAME-*);
+# the run's log is build/fuzz/fuzz_NAME.log
+run_fuzzers = @set -e; for name in $(FUZZ_NAMES); do \
+	mkdir -p $(BUILD)/fuzz/corpus/$$name; \
+	case $$name in session) len="-max_len=4096 -len_control=0";; *) len=-max_len=65536;; esac; \
+	extra=""; [ -d tests/data/fuzz/$$name ] && extra=tests/data/fuzz/$$name; \
+	[ $$name = bvh_parse ] && extra="$$extra tests/data/malformed"; \
+	echo "== fuzz_$$name for $(1) s"; \
+	ASAN_OPTIONS=detect_leaks=1 UBSAN_OPTIONS=print_stacktrace=1 $(BUILD)/fuzz/fuzz_$$name \
+	    $(FUZZ_RUN_OPTIONS) $$len -max_total_time=$(1) -close_fd_mask=1 \
+	    -artifact_prefix=$(BUILD)/fuzz/crash-$$name- $(BUILD)/fuzz/corpus/$$name \
+	    tests/fuzz/corpus/$$name $$extra > $(BUILD)/fuzz/fuzz_$$name.log 2>&1 || \
+	    { tail -n 60 $(BUILD)/fuzz/fuzz_$$name.log; \
+	      echo "fuzz_$$name failed: the input is $(BUILD)/fuzz/crash-$$name-*"; exit 1; }; \
+	grep -a -e 'DONE' -e 'average_exec_per_sec' $(BUILD)/fuzz/fuzz_$$name.log; \
+	done
 
 fuzz: $(FUZZ_BINS)
-	$(foreach name,$(FUZZ_NAMES),$(call run_fuzzer,$(name),$(FUZZ_SECONDS))
-	)
+	$(call run_fuzzers,$(FUZZ_SECONDS))
 
 fuzz-smoke: $(FUZZ_BINS)
-	$(foreach name,$(FUZZ_NAMES),$(call run_fuzzer,$(name),$(FUZZ_SMOKE_SECONDS))
-	)
+	$(call run_fuzzers,$(FUZZ_SMOKE_SECONDS))
 
 clean:
 	rm -rf $(BUILD)
