@@ -69,9 +69,12 @@ static void fuzz_session_control(void *cls, const char *text, size_t length, boo
     io->controls++;
 }
 
-static void fuzz_session_frame(void *cls, const void *bytes, size_t length, bool binary)
+static void fuzz_session_frame(void *cls, grid_frame *frame)
 {
     fuzz_session_io *io = cls;
+    const void *bytes = frame->bytes;
+    size_t length = frame->length;
+    bool binary = frame->binary;
     if (length == 0)
         abort();
     if (!binary) {
