@@ -750,6 +750,14 @@ static int parse_motion(parser *ps)
         free(values);
         return fail(ps, BVHD_E_LIMIT, line, "%s", "too many frames");
     }
+    /* no slack kept: a Frames: count above the rows, or a realloc that
+     * doubled for one extra row, would otherwise stay allocated for the
+     * clip's lifetime (shrinking in place, never a copy) */
+    if (rows * channels < capacity) {
+        double *fitted = realloc(values, (rows ? rows * channels : 1) * sizeof *values);
+        if (fitted)
+            values = fitted;
+    }
     clip->motion = values;
     clip->frame_count = (int)rows;
     if (partial || cut_value)

@@ -10,6 +10,7 @@
  */
 #include "support.h"
 
+#include <malloc.h>
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -656,6 +657,37 @@ static void test_channel_layouts(void **state)
     assert_near(q[3], cos(half), 1e-15);
     support_locals_free(&locals);
     bvh_clip_free(clip);
+}
+
+/* The motion array holds the loaded rows and no more, whatever Frames:
+ * declared: a server keeps every clip's motion for its lifetime, so slack
+ * from a larger Frames: count, or from the array doubling for one row past
+ * it, would be resident for nothing (malloc_usable_size: glibc, and exact
+ * under ASan). */
+static void test_motion_without_slack(void **state)
+{
+    (void)state;
+    static const struct {
+        int declared, rows;
+    } cases[] = {{5, 2}, {2, 3}, {1, 2}, {40, 1}, {3, 3}};
+    for (size_t i = 0; i < sizeof cases / sizeof cases[0]; i++) {
+        char text[2048];
+        int at = snprintf(text, sizeof text,
+                          "HIERARCHY\nROOT R\n{\n OFFSET 0 0 0\n CHANNELS 6 Xposition Yposition "
+                          "Zposition Zrotation Xrotation Yrotation\n End Site\n {\n  OFFSET 0 1 0\n }\n"
+                          "}\nMOTION\nFrames: %d\nFrame Time: 0.1\n", cases[i].declared);
+        for (int r = 0; r < cases[i].rows; r++)
+            at += snprintf(text + at, sizeof text - (size_t)at, "%d 2 3 4 5 6\n", r);
+        bvh_clip *clip = parse_ok(text);
+        assert_int_equal(clip->frame_count, cases[i].rows);
+        assert_true(clip->motion[(cases[i].rows - 1) * 6] == cases[i].rows - 1);
+        size_t row_bytes = 6 * sizeof(double);
+        size_t usable = malloc_usable_size(clip->motion);
+        if (usable >= (size_t)(cases[i].rows + 1) * row_bytes)
+            fail_msg("Frames: %d with %d rows: the motion array has %zu bytes for %zu of rows",
+                     cases[i].declared, cases[i].rows, usable, cases[i].rows * row_bytes);
+        bvh_clip_free(clip);
+    }
 }
 
 static void test_frame_count_disagreements(void **state)
@@ -1388,6 +1420,7 @@ int main(void)
         cmocka_unit_test(test_motion_wrapped_over_lines),
         cmocka_unit_test(test_channel_layouts),
         cmocka_unit_test(test_frame_count_disagreements),
+        cmocka_unit_test(test_motion_without_slack),
         cmocka_unit_test(test_skeleton_without_channels),
         cmocka_unit_test(test_brace_on_the_name_line),
         cmocka_unit_test(test_error_contract),
