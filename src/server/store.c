@@ -261,42 +261,112 @@ int store_entry_pose(const store_entry *e, int frame, double *positions, double 
     return fk_frame(e->clip, frame, positions, orientations);
 }
 
-/* Encode frame n of e (FK now) into `w`; false when out of memory. */
+/* ---- each thread's scratch for encoding ----------------------------------
+ * A frame is encoded into a buffer the thread keeps (with room for its pose)
+ * and then copied into a text of its exact length, so a cached text is one
+ * allocation of the size it is charged for: no per-miss pose buffer and no
+ * oversized text shrunk afterwards, which left a hole beside every cached
+ * text and made the cache's resident size grow past its bound. The scratch
+ * is bounded by the largest clip's frame (max_joints) and freed with its
+ * thread. */
+
+typedef struct {
+    double *pose;          /* pose_capacity values */
+    size_t pose_capacity;
+    char *text;            /* text_capacity bytes */
+    size_t text_capacity;
+} scratch;
+
+static pthread_key_t scratch_key;
+static pthread_once_t scratch_once = PTHREAD_ONCE_INIT;
+
+static void scratch_destroy(void *p)
+{
+    scratch *sc = p;
+    free(sc->pose);
+    free(sc->text);
+    free(sc);
+}
+
+static void scratch_init(void)
+{
+    pthread_key_create(&scratch_key, scratch_destroy);
+}
+
+/* This thread's scratch with room for `pose_values` doubles and
+ * `text_bytes` bytes, or NULL when out of memory. */
+static scratch *thread_scratch(size_t pose_values, size_t text_bytes)
+{
+    pthread_once(&scratch_once, scratch_init);
+    scratch *sc = pthread_getspecific(scratch_key);
+    if (sc == NULL) {
+        if ((sc = calloc(1, sizeof *sc)) == NULL)
+            return NULL;
+        if (pthread_setspecific(scratch_key, sc)) {
+            free(sc);
+            return NULL;
+        }
+    }
+    if (sc->pose_capacity < pose_values) {
+        double *grown = realloc(sc->pose, pose_values * sizeof *grown);
+        if (grown == NULL)
+            return NULL;
+        sc->pose = grown;
+        sc->pose_capacity = pose_values;
+    }
+    if (sc->text_capacity < text_bytes) {
+        char *grown = realloc(sc->text, text_bytes);
+        if (grown == NULL)
+            return NULL;
+        sc->text = grown;
+        sc->text_capacity = text_bytes;
+    }
+    return sc;
+}
+
+/* Encode frame n of e (FK now, into the thread's scratch pose) into `w`;
+ * false when out of memory. */
 static bool write_frame(store_entry *e, int frame, jsonw *w)
 {
     size_t joints = (size_t)e->clip->joint_count;
-    double *pose = malloc((joints ? joints : 1) * 7 * sizeof *pose);
-    if (pose == NULL)
+    scratch *sc = thread_scratch((joints ? joints : 1) * 7, 0);
+    if (sc == NULL)
         return false;
+    double *pose = sc->pose;
     fk_frame(e->clip, frame, pose, pose + joints * 3);
     api_frame_write(w, e->clip, frame, frame * e->clip->frame_time_s, pose, pose + joints * 3);
-    free(pose);
     return true;
 }
 
-/* The FRAME text of frame n encoded now: a new text, or NULL. */
+/* The FRAME text of frame n encoded now: a new text of its exact length,
+ * or NULL. */
 static frame_text *encode_frame(store_entry *e, int frame)
 {
-    /* one encode into a text sized for the worst number (sign, the digits,
-     * '.', "e-308", a separator), a second one in the rare case it is short */
+    /* one encode into scratch sized for the worst number (sign, the
+     * digits, '.', "e-308", a separator), a second one in the rare case it
+     * is short */
     size_t joints = (size_t)e->clip->joint_count;
     int digits = e->json_precision > 0 && e->json_precision < 17 ? e->json_precision : 17;
-    size_t guess = 96 + joints * 7 * ((size_t)digits + 10);
-    frame_text *text = frame_text_new(guess);
-    for (int attempt = 0; text && attempt < 2; attempt++) {
+    size_t need = 96 + joints * 7 * ((size_t)digits + 10);
+    for (int attempt = 0; attempt < 2; attempt++) {
+        scratch *sc = thread_scratch((joints ? joints : 1) * 7, need);
+        if (sc == NULL)
+            return NULL;
         jsonw w;
-        jsonw_init(&w, text->data, text->length, e->json_precision);
+        jsonw_init(&w, sc->text, sc->text_capacity, e->json_precision);
         if (!write_frame(e, frame, &w))
-            break;
+            return NULL;
         size_t length = jsonw_finish(&w);
         if (length == 0)
-            break;
-        bool fits = length <= text->length;
-        text = frame_text_resize(text, length); /* cached: no slack */
-        if (fits)
+            return NULL;
+        if (length <= sc->text_capacity) {
+            frame_text *text = frame_text_new(length);
+            if (text)
+                memcpy(text->data, sc->text, length);
             return text;
+        }
+        need = length;
     }
-    frame_text_release(text);
     return NULL;
 }
 
