@@ -1,6 +1,7 @@
 /* cmd_serve.c - bvhd serve: the daemon. */
 #include <getopt.h>
 #include <limits.h>
+#include <malloc.h>
 #include <pthread.h>
 #include <signal.h>
 #include <stdio.h>
@@ -38,6 +39,28 @@ static const char serve_help[] =
     "  --web DIR       static viewer directory (web_dir)\n"
     "  --threads N     HTTP worker threads, 0 = one per core (threads)\n"
     "  --help-config   list every config key with its default\n";
+
+/* The daemon's allocator policy (glibc; left alone when GLIBC_TUNABLES says
+ * otherwise). Measured with the 23 shared clips (docs/BENCHMARKS.md):
+ * - a fixed mmap threshold: glibc raises its threshold to the largest
+ *   mmapped block freed, so after the first clip's file text (2.7 MB) every
+ *   later text and motion array came from the heap, and the freed texts
+ *   stayed resident as holes between clips (1.9 MB of 20.8 loaded). Fixed,
+ *   every block of 128 KiB and more is its own mapping, given back on free.
+ * - one arena: each HTTP worker thread had its own, and each kept the free
+ *   space of the frame texts it had allocated and another thread evicted
+ *   (3.6 MB of arenas for a 2 MiB frame cache). Small blocks stay
+ *   per-thread (tcache) whatever the arena count. */
+static void serve_malloc_policy(void)
+{
+#ifdef M_ARENA_MAX
+    const char *tunables = getenv("GLIBC_TUNABLES");
+    if (tunables && strstr(tunables, "glibc.malloc."))
+        return;
+    mallopt(M_MMAP_THRESHOLD, 128 * 1024);
+    mallopt(M_ARENA_MAX, 1);
+#endif
+}
 
 int cmd_serve(int argc, char **argv)
 {
@@ -129,6 +152,7 @@ int cmd_serve(int argc, char **argv)
     pthread_sigmask(SIG_BLOCK, &stop_signals, NULL);
     signal(SIGPIPE, SIG_IGN);
 
+    serve_malloc_policy(); /* before the first thread or clip */
     metrics stats;
     metrics_init(&stats);
     store *clips = store_new(cfg.json_precision);
