@@ -75,6 +75,9 @@ static const config_key keys[] = {
     {"frame_cache_mb", KEY_INT, FIELD(frame_cache_mb), "64", 0, 1048576,
      "MiB of encoded FRAME JSON kept for GET /clips/{id}/frames and streams, one LRU across "
      "all clips (0 = keep none); hits, misses and evictions are in /metrics"},
+    {"stream_cache_mb", KEY_INT, FIELD(stream_cache_mb), "64", 0, 1048576,
+     "MiB of encoded stream messages kept in the frame grids shared by subscriptions without "
+     "IK, one LRU across all grids (0 = only the frames being sent)"},
     {"connection_timeout_s", KEY_INT, FIELD(connection_timeout_s), "30", 1, 3600,
      "idle HTTP connections are closed after this many seconds"},
     {"access_log", KEY_BOOL, FIELD(access_log), "true", 0, 0,

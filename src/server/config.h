@@ -34,6 +34,7 @@ typedef struct {
     int max_depth;                 /* parser limit */
     int json_precision;            /* significant digits of served floats */
     int frame_cache_mb;            /* MiB of encoded frame texts kept (LRU); 0 = none */
+    int stream_cache_mb;           /* MiB of encoded stream frames kept (grids, LRU) */
     int connection_timeout_s;      /* idle HTTP connections are closed after this */
     bool access_log;               /* one line per request on stderr */
     int cors_origin_count;

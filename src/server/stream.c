@@ -33,7 +33,6 @@
 /* frames due this soon are sent in the batch being run (early, never late) */
 static const double BATCH_EARLY_S = 0.002;
 /* bytes of encoded frames the grids keep */
-static const size_t GRID_CACHE_BYTES = 64u << 20;
 
 _Static_assert(LWS_PRE <= GRID_HEADROOM, "grid frames keep room for the WebSocket header");
 
@@ -415,7 +414,7 @@ int stream_start(const config *cfg, store *clips, metrics *stats, stream **strea
 {
     *stream_out = NULL;
     stream *st = calloc(1, sizeof *st);
-    grid_cache *grids = grid_cache_new(GRID_CACHE_BYTES, cfg->json_precision);
+    grid_cache *grids = grid_cache_new((size_t)cfg->stream_cache_mb << 20, cfg->json_precision);
     int rc = 0, probe = -1;
     if (st == NULL || grids == NULL) {
         free(st);

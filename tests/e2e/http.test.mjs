@@ -1122,6 +1122,7 @@ describe('bvhd serve: startup errors', () => {
       ['{"cors_origins": [1]}', /config key 'cors_origins'\[0\] must be a string/],
       ['{"max_frames_per_request": 0}', /config key 'max_frames_per_request': 0 is outside 1 \.\. 10000000/],
       ['{"json_precision": 40}', /config key 'json_precision': 40 is outside 3 \.\. 17/],
+      ['{"stream_cache_mb": -1}', /config key 'stream_cache_mb': -1 is outside 0 \.\. 1048576/],
       ['{"port": 0,\n "bind": }\n', /:2:\d+: /],
       ['[1, 2]', /the config must be a JSON object/],
       ['{"port": 0, "port": 1}', /duplicate/],
