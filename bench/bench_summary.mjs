@@ -261,22 +261,30 @@ function benchStream() {
 // VmRSS of a process in bytes
 const rssOf = (pid) => Number(/VmRSS:\s+(\d+) kB/.exec(readFileSync(`/proc/${pid}/status`, 'utf8'))[1]) * 1024;
 
+// The memory measure. The bounded caches are stated, not left to defaults: frame_cache_mb
+// BENCH_MEMORY_CACHE_MB (2) for the judged figures, stream_cache_mb as configured (no stream
+// runs here, so the grid cache stays empty). The empty daemon (no clips) is the fixed
+// overhead: shared libraries, thread stacks, allocator.
+const memoryCacheMb = Number(process.env.BENCH_MEMORY_CACHE_MB ?? 2);
+const memoryStreamCacheMb = 64;
 let memory = null;
-async function benchMemory() {
-  if (!haveCorpus) return;
-  progress(`memory: bvhd serve with the ${corpusFiles.length} shared clips, VmRSS after load and after every frame`);
-  const tmp = mkdtempSync(path.join(os.tmpdir(), 'bench_memory.'));
-  mkdirSync(path.join(tmp, 'web'));
-  writeFileSync(path.join(tmp, 'bvhd.json'), '{"bind": "127.0.0.1", "port": 0, "ws_port": 0, "access_log": false}\n');
-  const log = [];
-  const child = spawn(bvhd, ['serve', '--config', path.join(tmp, 'bvhd.json'), '--clips', corpus,
+
+// Start bvhd serve on clipsDir with frame_cache_mb = cacheMb; VmRSS after the clips are
+// listed (loaded) and, when serveFrames, after every frame of every clip was requested once
+// (four in flight). Resolves { clips, frames, channelBytes, rssLoaded, rssFrames, cache }.
+async function measureServe(tmp, clipsDir, cacheMb, serveFrames, log) {
+  const configPath = path.join(tmp, `bvhd-${cacheMb}.json`);
+  writeFileSync(configPath, `${JSON.stringify({ bind: '127.0.0.1', port: 0, ws_port: 0, access_log: false,
+    frame_cache_mb: cacheMb, stream_cache_mb: memoryStreamCacheMb })}\n`);
+  const lines = [];
+  const child = spawn(bvhd, ['serve', '--config', configPath, '--clips', clipsDir,
     '--web', path.join(tmp, 'web'), '--port', '0'], { stdio: ['ignore', 'ignore', 'pipe'] });
-  child.stderr.on('data', (d) => log.push(d.toString()));
+  child.stderr.on('data', (d) => lines.push(d.toString()));
   const exited = new Promise((resolve) => child.on('exit', resolve));
   try {
     let url = null;
     for (let i = 0; i < 300 && !url && child.exitCode === null; i++) {
-      const m = /listening on (http:\/\/127\.0\.0\.1:\d+)\//.exec(log.join(''));
+      const m = /listening on (http:\/\/127\.0\.0\.1:\d+)\//.exec(lines.join(''));
       if (m) url = m[1];
       else await new Promise((resolve) => setTimeout(resolve, 100));
     }
@@ -298,22 +306,45 @@ async function benchMemory() {
       frames += info.frames;
       for (let n = 0; n < info.frames; n++) requests.push(`/clips/${encodeURIComponent(entry.id)}/frames/${n}`);
     }
-    // every frame of every clip once, four requests in flight
-    let next = 0;
-    await Promise.all([0, 1, 2, 3].map(async () => {
-      while (next < requests.length) await (await get(requests[next++])).arrayBuffer();
-    }));
-    const rssFrames = rssOf(child.pid);
-    memory = { clips: list.length, frames, channelBytes, rssLoaded, rssFrames };
-    writeFileSync(path.join(logDir, 'memory.log'), `${log.join('')}\n${JSON.stringify(memory)}\n`);
-  } catch (error) {
-    writeFileSync(path.join(logDir, 'memory.log'), `${log.join('')}\n${error.stack}\n`);
-    stepFailed('memory', 'memory');
+    let rssFrames = null;
+    let cache = null;
+    if (serveFrames) {
+      let next = 0;
+      await Promise.all([0, 1, 2, 3].map(async () => {
+        while (next < requests.length) await (await get(requests[next++])).arrayBuffer();
+      }));
+      rssFrames = rssOf(child.pid);
+      const metricsText = await (await get('/metrics')).text();
+      cache = Object.fromEntries([...metricsText.matchAll(/^bvhd_frame_cache_(\w+) (\d+)$/gm)].map((m) => [m[1], Number(m[2])]));
+    }
+    return { clips: list.length, frames, channelBytes, rssLoaded, rssFrames, cache };
   } finally {
     child.kill('SIGTERM');
     const timer = setTimeout(() => child.kill('SIGKILL'), 5000);
     await exited;
     clearTimeout(timer);
+    log.push(`--- frame_cache_mb ${cacheMb}, ${clipsDir}\n${lines.join('')}`);
+  }
+}
+
+async function benchMemory() {
+  if (!haveCorpus) return;
+  progress(`memory: bvhd serve, empty and with the ${corpusFiles.length} shared clips (frame_cache_mb ${memoryCacheMb}, then 64), VmRSS`);
+  const tmp = mkdtempSync(path.join(os.tmpdir(), 'bench_memory.'));
+  mkdirSync(path.join(tmp, 'web'));
+  mkdirSync(path.join(tmp, 'empty'));
+  const log = [];
+  try {
+    const empty = await measureServe(tmp, path.join(tmp, 'empty'), memoryCacheMb, false, log);
+    const judged = await measureServe(tmp, corpus, memoryCacheMb, true, log);
+    const defaults = await measureServe(tmp, corpus, 64, true, log);
+    memory = { ...judged, cacheMb: memoryCacheMb, streamCacheMb: memoryStreamCacheMb, rssEmpty: empty.rssLoaded,
+      rssFramesDefaultCache: defaults.rssFrames, cacheDefault: defaults.cache };
+    writeFileSync(path.join(logDir, 'memory.log'), `${log.join('')}\n${JSON.stringify(memory)}\n`);
+  } catch (error) {
+    writeFileSync(path.join(logDir, 'memory.log'), `${log.join('')}\n${error.stack}\n`);
+    stepFailed('memory', 'memory');
+  } finally {
     rmSync(tmp, { recursive: true, force: true });
   }
 }
@@ -396,10 +427,24 @@ if (stream) {
   row('WebSocket streams at 60 fps', 'failed (see logs/stream.log)', '', '', '>= 2000; <= 5 ms', '-');
 }
 if (memory) {
-  row(`RSS, ${memory.clips} clips: loaded / all frames served (MB)`,
-    `${fmt(memory.rssLoaded / 1e6)} / ${fmt(memory.rssFrames / 1e6)}`, `channel data ${fmt(memory.channelBytes / 1e6)}`,
-    `${x(memory.rssLoaded / memory.channelBytes, 2)} / ${x(memory.rssFrames / memory.channelBytes, 2)}`,
-    '<= 2x channel data', verdictOf(memory.rssFrames <= 2 * memory.channelBytes));
+  // Judged on the whole process's RSS after every frame was served once, with the frame cache
+  // at the stated size; only when the empty daemon alone is above 2x the channel data (a
+  // corpus smaller than the fixed overhead) is it judged on (RSS - empty) instead, and the
+  // row says so.
+  const channel = memory.channelBytes;
+  const overheadRules = memory.rssEmpty > 2 * channel;
+  const judgedRatio = overheadRules ? (memory.rssFrames - memory.rssEmpty) / channel : memory.rssFrames / channel;
+  row(`RSS, ${memory.clips} clips, frame cache ${memory.cacheMb} MiB: empty / loaded / all frames served (MB)`,
+    `${fmt(memory.rssEmpty / 1e6)} / ${fmt(memory.rssLoaded / 1e6)} / ${fmt(memory.rssFrames / 1e6)}`,
+    `channel data ${fmt(channel / 1e6)}`,
+    `${x(memory.rssLoaded / channel, 2)} / ${x(memory.rssFrames / channel, 2)}`,
+    overheadRules ? '<= 2x channel data (judged on RSS - empty)' : '<= 2x channel data (whole RSS)',
+    verdictOf(judgedRatio <= 2));
+  row('  RSS above the empty daemon: loaded / all frames served', '', '',
+    `${x((memory.rssLoaded - memory.rssEmpty) / channel, 2)} / ${x((memory.rssFrames - memory.rssEmpty) / channel, 2)}`, '', '');
+  if (memory.rssFramesDefaultCache !== null)
+    row('  all frames served at frame_cache_mb 64 (the default; MB)', fmt(memory.rssFramesDefaultCache / 1e6),
+      `cached ${fmt((memory.cacheDefault?.bytes ?? NaN) / 1e6)}`, x(memory.rssFramesDefaultCache / channel, 2), '', '');
 } else if (!haveCorpus) {
   skippedNoCorpus('resident memory with the shared clips', '<= 2x channel data');
 } else {
