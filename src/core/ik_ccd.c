@@ -264,11 +264,134 @@ void ik_ccd_sweep(ik_chain *chain, const double target[3])
     ik_sweep_flush(chain);
 }
 
+/* ======================================================================
+ * the common case: no pivot has a limit
+ *
+ * Then no turn is ever undone or clamped and nothing reads a body rotation
+ * during a sweep, so a sweep needs only the pivot points (which hold still
+ * through it: turning pivot i moves the pivots after i and the end, and
+ * the sweep has visited those already) and the end point. Turning pivot i
+ * lays pivot→end along pivot→target, so the end moves to
+ *     Z_i + (Z_t - Z_i)·|a|/|b|,   a = end - Z_i, b = target - Z_i,
+ * and the turn D_i itself, the half-vector quaternion
+ *     D_i = (a × b, |a||b| + a·b) / |…|,
+ * is only stored, for the flush to compose: W_m = D_0·…·D_m·W_m and
+ * Z_{m+1} = Z_m + W_m·(Z0_{m+1} - Z0_m), once per sweep. The end is carried
+ * from sweep to sweep; when the error says stop (or the budget ends), the
+ * end is put back from the rotations and judged again, so the reported
+ * error is the output pose's. Same turns, same order as ik_ccd_sweep;
+ * test_ik_ccd.c compares both with the eager sweep.
+ * ====================================================================== */
+static void solve_unlimited(ik_chain *chain, const double target_in[3], int max_iterations,
+                            double tolerance, ik_result *result)
+{
+    const int p = chain->pivot_count;
+    double *restrict points = chain->points;
+    double *restrict rotations = chain->body_rotations;
+    double *restrict turns = chain->sweep_turns;
+    double *restrict inverse_reach = chain->work; /* p: 1 / |target - Z_i| this sweep */
+    const double *restrict links0 = chain->links0;
+    const double tx = target_in[0], ty = target_in[1], tz = target_in[2];
+    const double stall = 1e-14 * (chain->length > 0.0 ? chain->length : 1.0);
+    double ex = points[3 * p], ey = points[3 * p + 1], ez = points[3 * p + 2];
+    double error = result->error;
+    int iteration = 0;
+    while (iteration < max_iterations) {
+        /* the pivots hold still through the sweep, so their distances to
+         * the target do too; only the end moves from turn to turn */
+        for (int i = 0; i < p; i++) {
+            const double *z = points + 3 * i;
+            double bx = tx - z[0], by = ty - z[1], bz = tz - z[2];
+            inverse_reach[i] = 1.0 / sqrt(bx * bx + by * by + bz * bz);
+        }
+        for (int i = p - 1; i >= 0; i--) {
+            const double *z = points + 3 * i;
+            double *d = turns + 4 * i;
+            double ax = ex - z[0], ay = ey - z[1], az = ez - z[2];
+            double bx = tx - z[0], by = ty - z[1], bz = tz - z[2];
+            double la = sqrt(ax * ax + ay * ay + az * az), inv_lb = inverse_reach[i];
+            /* a zero-length arm or a target on the pivot gives no direction */
+            if (!(la >= 1e-12 && inv_lb <= 1e12)) {
+                quat_identity(d);
+                continue;
+            }
+            /* (f × u, 1 + f·u) for the unit directions f, u: the turn
+             * from f to u, |.|² = 2 (1 + f·u) = |f + u|² (ik_ccd.c's
+             * turn_between up to the scale); normalised from its own
+             * parts, so it is unit to rounding even near a half turn */
+            double inv_ab = inv_lb / la;
+            double qx = (ay * bz - az * by) * inv_ab, qy = (az * bx - ax * bz) * inv_ab;
+            double qz = (ax * by - ay * bx) * inv_ab;
+            double qw = 1.0 + (ax * bx + ay * by + az * bz) * inv_ab;
+            if (2.0 * qw >= 1e-8) {
+                double r = 1.0 / sqrt(qx * qx + qy * qy + qz * qz + qw * qw);
+                d[0] = qx * r;
+                d[1] = qy * r;
+                d[2] = qz * r;
+                d[3] = qw * r;
+            } else { /* within 0.01° of a half turn: no half vector */
+                double a[3] = {ax, ay, az}, b[3] = {bx, by, bz};
+                quat_from_to(d, a, b);
+            }
+            double scale = la * inv_lb; /* |a| / |b| */
+            ex = z[0] + bx * scale;
+            ey = z[1] + by * scale;
+            ez = z[2] + bz * scale;
+        }
+        /* the flush: every body's rotation and the pivots from them */
+        double carry[4];
+        quat_copy(carry, turns);
+        for (int m = 0; m < p; m++) {
+            double *w = rotations + 4 * m;
+            if (m > 0)
+                quat_mul(carry, carry, turns + 4 * m);
+            quat_mul(w, carry, w);
+            if (m + 1 < p) {
+                double link[3];
+                quat_rotate(link, w, links0 + 3 * m);
+                vec3_add(points + 3 * (m + 1), points + 3 * m, link);
+            }
+        }
+        double previous = error;
+        error = sqrt((ex - tx) * (ex - tx) + (ey - ty) * (ey - ty) + (ez - tz) * (ez - tz));
+        bool last = iteration + 1 == max_iterations;
+        bool stop = error <= tolerance || (iteration > 0 && fabs(previous - error) <= stall);
+        if (stop || last) {
+            /* the end the output pose has, from the rotations, decides */
+            double link[3];
+            quat_rotate(link, rotations + 4 * (p - 1), links0 + 3 * (p - 1));
+            ex = points[3 * (p - 1)] + link[0];
+            ey = points[3 * (p - 1) + 1] + link[1];
+            ez = points[3 * (p - 1) + 2] + link[2];
+            error = sqrt((ex - tx) * (ex - tx) + (ey - ty) * (ey - ty) + (ez - tz) * (ez - tz));
+            stop = error <= tolerance || (iteration > 0 && fabs(previous - error) <= stall);
+        }
+        if (result->trace)
+            result->trace[iteration] = error;
+        iteration++;
+        if (stop || last)
+            break;
+    }
+    points[3 * p] = ex;
+    points[3 * p + 1] = ey;
+    points[3 * p + 2] = ez;
+    result->iterations = iteration;
+    result->error = error;
+    result->reached = error <= tolerance;
+}
+
 void ik_solve_ccd(ik_chain *chain, const ik_options *options, const double target[3],
                   int max_iterations, double tolerance, ik_result *result)
 {
     if (result->reached)
         return;
+    bool limited = false;
+    for (int i = 0; i < chain->pivot_count; i++)
+        limited |= chain->pivot_limit[i] != NULL;
+    if (!limited && !chain->reference_sweep) {
+        solve_unlimited(chain, target, max_iterations, tolerance, result);
+        return;
+    }
     for (int iteration = 0; iteration < max_iterations; iteration++) {
         ik_ccd_sweep(chain, target);
         if (ik_record(chain, target, iteration, tolerance, result)) {
