@@ -62,6 +62,8 @@ void ik_chain_free(ik_chain *chain)
     free(chain->pivot_limit);
     free(chain->sweep_turns);
     free(chain->links0);
+    free(chain->memo_rotations);
+    free(chain->memo_translations);
     free(chain);
 }
 
@@ -264,6 +266,15 @@ int ik_chain_new(const bvh_clip *clip, int start_joint, int end_joint, ik_chain 
             chain->changed_joints[chain->changed_count++] = j;
     }
     free(needed);
+    int first = chain->local_joints[0], last = chain->local_joints[chain->local_count - 1];
+    chain->memo_first = first;
+    chain->memo_count = last - first + 1;
+    chain->memo_rotations = malloc((size_t)chain->memo_count * 4 * sizeof(double));
+    chain->memo_translations = malloc((size_t)chain->memo_count * 3 * sizeof(double));
+    if (!chain->memo_rotations || !chain->memo_translations) {
+        ik_chain_free(chain);
+        return bvhd_error_set(err, BVHD_E_NOMEM, 0, 0, "out of memory");
+    }
     *chain_out = chain;
     return 0;
 }
@@ -665,6 +676,52 @@ void ik_limit_all(ik_chain *chain)
  * the solve
  * ====================================================================== */
 
+/* The chain's state in the input pose: FK of the chain-local joints only
+ * (fk_pose's step, parents first), the path length, the points Z0 and the
+ * links. Skipped when the pose is the one of the last call (the memo). */
+static void input_state(ik_chain *chain, const double *in_rotations,
+                        const double *in_translations)
+{
+    const bvh_clip *clip = chain->clip;
+    size_t first = (size_t)chain->memo_first, count = (size_t)chain->memo_count;
+    if (chain->memo_valid &&
+        memcmp(chain->memo_rotations, in_rotations + 4 * first, count * 4 * sizeof(double)) == 0 &&
+        memcmp(chain->memo_translations, in_translations + 3 * first,
+               count * 3 * sizeof(double)) == 0)
+        return;
+    memcpy(chain->memo_rotations, in_rotations + 4 * first, count * 4 * sizeof(double));
+    memcpy(chain->memo_translations, in_translations + 3 * first, count * 3 * sizeof(double));
+    chain->memo_valid = true;
+    for (int k = 0; k < chain->local_count; k++) {
+        int j = chain->local_joints[k], parent = clip->joints[j].parent;
+        double *position = chain->global_positions + 3 * j;
+        double *orientation = chain->global_orientations + 4 * j;
+        if (parent < 0) {
+            vec3_copy(position, in_translations + 3 * j);
+            quat_copy(orientation, in_rotations + 4 * j);
+        } else {
+            const double *parent_q = chain->global_orientations + 4 * parent;
+            double rotated[3];
+            quat_rotate(rotated, parent_q, in_translations + 3 * j);
+            vec3_add(position, chain->global_positions + 3 * parent, rotated);
+            quat_mul(orientation, parent_q, in_rotations + 4 * j);
+        }
+    }
+    chain->length = 0.0;
+    for (int k = 0; k + 1 < chain->path_count; k++)
+        chain->length += vec3_distance(chain->global_positions + 3 * chain->path[k + 1],
+                                       chain->global_positions + 3 * chain->path[k]);
+    int p = chain->pivot_count;
+    for (int i = 0; i < p; i++)
+        vec3_copy(chain->points0 + 3 * i, chain->global_positions + 3 * chain->pivot_joint[i]);
+    vec3_copy(chain->points0 + 3 * p,
+              chain->global_positions + 3 * chain->path[chain->path_count - 1]);
+    for (int i = 0; i < p; i++) {
+        vec3_sub(chain->links0 + 3 * i, chain->points0 + 3 * (i + 1), chain->points0 + 3 * i);
+        chain->link_lengths[i] = vec3_length(chain->links0 + 3 * i);
+    }
+}
+
 int ik_solve(ik_chain *chain, const ik_options *options, const double *in_rotations,
              const double *in_translations, const double target[3], double *out_rotations,
              double *out_translations, ik_result *result, bvhd_error *err)
@@ -692,36 +749,10 @@ int ik_solve(ik_chain *chain, const ik_options *options, const double *in_rotati
     if (!isfinite(options->tolerance) || !isfinite(options->damping) || options->damping < 0.0)
         return bvhd_error_set(err, BVHD_E_ARGUMENT, 0, 0, "tolerance and damping must be finite");
 
-    /* the input pose and the chain's points in it: FK of the chain-local
-     * joints only (fk_pose's step, parents first) */
-    for (int k = 0; k < chain->local_count; k++) {
-        int j = chain->local_joints[k], parent = clip->joints[j].parent;
-        double *position = chain->global_positions + 3 * j;
-        double *orientation = chain->global_orientations + 4 * j;
-        if (parent < 0) {
-            vec3_copy(position, in_translations + 3 * j);
-            quat_copy(orientation, in_rotations + 4 * j);
-        } else {
-            const double *parent_q = chain->global_orientations + 4 * parent;
-            double rotated[3];
-            quat_rotate(rotated, parent_q, in_translations + 3 * j);
-            vec3_add(position, chain->global_positions + 3 * parent, rotated);
-            quat_mul(orientation, parent_q, in_rotations + 4 * j);
-        }
-    }
-    chain->length = 0.0;
-    for (int k = 0; k + 1 < chain->path_count; k++)
-        chain->length += vec3_distance(chain->global_positions + 3 * chain->path[k + 1],
-                                       chain->global_positions + 3 * chain->path[k]);
+    input_state(chain, in_rotations, in_translations);
     int p = chain->pivot_count;
-    for (int i = 0; i < p; i++)
-        vec3_copy(chain->points0 + 3 * i, chain->global_positions + 3 * chain->pivot_joint[i]);
-    vec3_copy(chain->points0 + 3 * p,
-              chain->global_positions + 3 * chain->path[chain->path_count - 1]);
     memcpy(chain->points, chain->points0, (size_t)(p + 1) * 3 * sizeof(double));
     for (int i = 0; i < p; i++) {
-        vec3_sub(chain->links0 + 3 * i, chain->points0 + 3 * (i + 1), chain->points0 + 3 * i);
-        chain->link_lengths[i] = vec3_length(chain->links0 + 3 * i);
         quat_identity(chain->body_rotations + 4 * i);
         chain->pivot_limit[i] = NULL;
     }
@@ -776,12 +807,21 @@ int ik_solve(ik_chain *chain, const ik_options *options, const double *in_rotati
         if (fabs(norm2 - 1.0) > 1e-15)
             quat_normalize(q, q);
     }
+    /* changed joints come parents first, and a changed joint's parent is
+     * mostly the one before it: its world frame is at hand */
+    int previous = -1;
+    double previous_world[4] = {0.0, 0.0, 0.0, 1.0};
     for (int k = 0; k < chain->changed_count; k++) {
         int j = chain->changed_joints[k];
         double qj[4];
         ik_frame_world(chain, j, qj);
         int parent = clip->joints[j].parent;
-        if (parent < 0) {
+        if (parent >= 0 && parent == previous) {
+            double inv[4];
+            quat_conjugate(inv, previous_world);
+            quat_mul(out_rotations + 4 * j, inv, qj);
+            quat_normalize(out_rotations + 4 * j, out_rotations + 4 * j);
+        } else if (parent < 0) {
             quat_normalize(out_rotations + 4 * j, qj);
             int body = chain->joint_body[j];
             if (body >= 0) {
@@ -797,6 +837,8 @@ int ik_solve(ik_chain *chain, const ik_options *options, const double *in_rotati
             quat_mul(out_rotations + 4 * j, inv, qj);
             quat_normalize(out_rotations + 4 * j, out_rotations + 4 * j);
         }
+        previous = j;
+        quat_copy(previous_world, qj);
     }
     /* a moved root must have channels that can carry the move */
     for (int k = 0; k < chain->changed_count; k++) {

@@ -33,6 +33,16 @@ struct ik_chain {
     int *changed_joints;     /* frame is on another body than their parent's (roots: than -1) */
     double length;           /* path length in the input pose */
 
+    /* The input pose the state below was computed from, so a solve on the
+     * same pose (a planted foot solved for many targets, a benchmark) skips
+     * FK: the rotations and translations of joints memo_first ..
+     * memo_first + memo_count - 1 (every local joint is among them),
+     * compared bit for bit. */
+    int memo_first, memo_count;
+    bool memo_valid;
+    double *memo_rotations;      /* memo_count × 4 */
+    double *memo_translations;   /* memo_count × 3 */
+
     /* per-solve scratch, sized at ik_chain_new */
     double *global_positions;    /* joint_count × 3, FK of the input pose (local_joints only) */
     double *global_orientations; /* joint_count × 4 (local_joints only) */

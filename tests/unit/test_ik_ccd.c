@@ -244,11 +244,79 @@ static void test_turn_at_extreme_angles(void **state)
     bvh_clip_free(clip);
 }
 
+/* A chain keeps the state it derived from the last input pose (ik_chain's
+ * memo) and skips FK when the next solve's pose is bit for bit the same.
+ * Every solver, on a pose that changes between solves (in the same buffer)
+ * in a rotation and an offset of the chain, by one ulp of a rotation, in a
+ * joint off the chain, and not at all, must give exactly the output of a
+ * chain that never saw another pose. */
+static void test_same_pose_memo_is_exact(void **state)
+{
+    (void)state;
+    bvh_clip *clip = support_parse_text(
+        "HIERARCHY\nROOT A\n{\nOFFSET 0 0 0\nCHANNELS 6 Xposition Yposition Zposition "
+        "Zrotation Xrotation Yrotation\nJOINT B\n{\nOFFSET 0 1 0\nCHANNELS 3 Zrotation "
+        "Xrotation Yrotation\nJOINT C\n{\nOFFSET 0 1 0\nCHANNELS 3 Zrotation Xrotation "
+        "Yrotation\nEnd Site\n{\nOFFSET 0 1 0\n}\n}\n}\nJOINT D\n{\nOFFSET 1 0 0\n"
+        "CHANNELS 3 Zrotation Xrotation Yrotation\nEnd Site\n{\nOFFSET 1 0 0\n}\n}\n}\n"
+        "MOTION\nFrames: 1\nFrame Time: 0.1\n0.1 0.2 0.3 10 20 30 15 -25 5 40 10 -20 5 6 7\n");
+    enum { JOINTS = 6 };
+    assert_int_equal(clip->joint_count, JOINTS);
+    int b = bvh_find_joint(clip, "B"), c_end = bvh_find_joint(clip, "C") + 1;
+    int d = bvh_find_joint(clip, "D");
+    double in_r[4 * JOINTS], in_t[3 * JOINTS], out_r[2][4 * JOINTS], out_t[2][3 * JOINTS];
+    assert_int_equal(bvh_clip_frame_pose(clip, 0, in_r, in_t), 0);
+    const double target[3] = {0.9, 1.6, 0.7};
+    for (int solver = 0; solver < IK_TWO_BONE; solver++) {
+        ik_chain *kept;
+        assert_int_equal(ik_chain_new(clip, b, c_end, &kept, NULL), 0);
+        ik_options options = {.solver = (ik_solver)solver, .max_iterations = 50};
+        for (int change = 0; change < 6; change++) {
+            /* 0: the first pose; 1: B turned 7° about x; 2: C's offset
+             * 0.25 longer; 3: one ulp of B's rotation; 4: D's rotation
+             * (off the chain); 5: none */
+            const double x_axis[3] = {1.0, 0.0, 0.0}, z_axis[3] = {0.0, 0.0, 1.0};
+            double turn[4];
+            if (change == 1) {
+                quat_from_axis_angle(turn, x_axis, 7.0 * BVHD_DEG_TO_RAD);
+                quat_mul(in_r + 4 * b, turn, in_r + 4 * b);
+            }
+            if (change == 2)
+                in_t[3 * (b + 1) + 1] += 0.25;
+            if (change == 3)
+                in_r[4 * b + 1] = nextafter(in_r[4 * b + 1], 1.0);
+            if (change == 4) {
+                quat_from_axis_angle(turn, z_axis, 30.0 * BVHD_DEG_TO_RAD);
+                quat_mul(in_r + 4 * d, turn, in_r + 4 * d);
+            }
+            ik_chain *fresh;
+            assert_int_equal(ik_chain_new(clip, b, c_end, &fresh, NULL), 0);
+            ik_result result[2] = {{0}, {0}};
+            assert_int_equal(ik_solve(kept, &options, in_r, in_t, target, out_r[0], out_t[0],
+                                      &result[0], NULL), 0);
+            assert_int_equal(ik_solve(fresh, &options, in_r, in_t, target, out_r[1], out_t[1],
+                                      &result[1], NULL), 0);
+            if (memcmp(out_r[0], out_r[1], sizeof out_r[0]) != 0 ||
+                memcmp(out_t[0], out_t[1], sizeof out_t[0]) != 0 ||
+                result[0].error != result[1].error ||
+                result[0].iterations != result[1].iterations ||
+                ik_chain_length(kept) != ik_chain_length(fresh))
+                fail_msg("%s, change %d: the chain that solved the earlier poses differs from a "
+                         "fresh one (error %.17g vs %.17g)", ik_solver_name((ik_solver)solver),
+                         change, result[0].error, result[1].error);
+            ik_chain_free(fresh);
+        }
+        ik_chain_free(kept);
+    }
+    bvh_clip_free(clip);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_deferred_sweep_matches_eager_sweep),
         cmocka_unit_test(test_turn_at_extreme_angles),
+        cmocka_unit_test(test_same_pose_memo_is_exact),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
