@@ -208,11 +208,6 @@ void ik_ccd_use_reference(ik_chain *chain, bool reference)
     chain->reference_sweep = reference;
 }
 
-void ik_ccd_use_portable(ik_chain *chain, bool portable)
-{
-    chain->portable_sweep = portable;
-}
-
 void ik_ccd_sweep(ik_chain *chain, const double target[3])
 {
     if (chain->reference_sweep) {
@@ -287,9 +282,8 @@ void ik_ccd_sweep(ik_chain *chain, const double target[3])
  * error is the output pose's. Same turns, same order as ik_ccd_sweep;
  * test_ik_ccd.c compares both with the eager sweep.
  * ====================================================================== */
-static inline __attribute__((always_inline)) void
-solve_unlimited(ik_chain *chain, const double target_in[3], int max_iterations, double tolerance,
-                ik_result *result)
+static void solve_unlimited(ik_chain *chain, const double target_in[3], int max_iterations,
+                            double tolerance, ik_result *result)
 {
     const int p = chain->pivot_count;
     double *restrict points = chain->points;
@@ -386,36 +380,6 @@ solve_unlimited(ik_chain *chain, const double target_in[3], int max_iterations, 
     result->reached = error <= tolerance;
 }
 
-/* The same code twice: for any x86-64 (SSE2) and, chosen at run time, with
- * AVX's three-operand instructions (no FMA: the same operations in the
- * same order, so both give the same bits; it saves the register copies
- * that two-operand SSE2 needs around nearly every multiply). */
-static void solve_unlimited_base(ik_chain *chain, const double target[3], int max_iterations,
-                                 double tolerance, ik_result *result)
-{
-    solve_unlimited(chain, target, max_iterations, tolerance, result);
-}
-
-#if defined(__x86_64__) && defined(__GNUC__)
-__attribute__((target("avx"))) static void
-solve_unlimited_avx(ik_chain *chain, const double target[3], int max_iterations,
-                    double tolerance, ik_result *result)
-{
-    solve_unlimited(chain, target, max_iterations, tolerance, result);
-}
-
-static void solve_unlimited_any(ik_chain *chain, const double target[3], int max_iterations,
-                                double tolerance, ik_result *result)
-{
-    if (!chain->portable_sweep && __builtin_cpu_supports("avx"))
-        solve_unlimited_avx(chain, target, max_iterations, tolerance, result);
-    else
-        solve_unlimited_base(chain, target, max_iterations, tolerance, result);
-}
-#else
-#define solve_unlimited_any solve_unlimited_base
-#endif
-
 void ik_solve_ccd(ik_chain *chain, const ik_options *options, const double target[3],
                   int max_iterations, double tolerance, ik_result *result)
 {
@@ -425,7 +389,7 @@ void ik_solve_ccd(ik_chain *chain, const ik_options *options, const double targe
     for (int i = 0; i < chain->pivot_count; i++)
         limited |= chain->pivot_limit[i] != NULL;
     if (!limited && !chain->reference_sweep) {
-        solve_unlimited_any(chain, target, max_iterations, tolerance, result);
+        solve_unlimited(chain, target, max_iterations, tolerance, result);
         return;
     }
     for (int iteration = 0; iteration < max_iterations; iteration++) {

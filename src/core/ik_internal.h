@@ -66,7 +66,6 @@ struct ik_chain {
     bool sweeping;
     double *sweep_turns;         /* p × 4: D_i, the world turns at pivot i this sweep */
     bool reference_sweep;        /* tests: the eager sweep (ik_ccd_use_reference) */
-    bool portable_sweep;         /* tests: no AVX build of the unlimited sweep */
 };
 
 /* Start a sweep of deferred turns (every D_i = I), and end it: each body
@@ -80,10 +79,6 @@ void ik_sweep_flush(ik_chain *chain);
  * the chain at once, points rotated one by one, quat_from_to's turn), the
  * implementation the deferred sweep replaced, to compare the two. */
 void ik_ccd_use_reference(ik_chain *chain, bool reference);
-
-/* Tests: make CCD's sweep for chains without limits take its portable
- * (SSE2) build even where the CPU has AVX, to check both give the same bits. */
-void ik_ccd_use_portable(ik_chain *chain, bool portable);
 
 /* Turn bodies i .. p-1 by the world rotation dq about Z_i: W_m = dq·W_m and
  * Z_m = Z_i + dq (Z_m - Z_i) for m > i. In a sweep (chain->sweeping), only

@@ -311,61 +311,12 @@ static void test_same_pose_memo_is_exact(void **state)
     bvh_clip_free(clip);
 }
 
-/* The sweep for chains without limits is built twice (SSE2, and AVX chosen
- * at run time, without FMA): the same operations in the same order, so on
- * 300 seeded targets around a 4-link arm and a chain with a free start,
- * both must give the same bits (where the CPU has no AVX both runs take
- * the portable build and this holds trivially). */
-static void test_avx_sweep_matches_portable_sweep(void **state)
-{
-    (void)state;
-    bvh_clip *clip = support_parse_text(
-        "HIERARCHY\nROOT A\n{\nOFFSET 0 0 0\nCHANNELS 6 Xposition Yposition Zposition "
-        "Zrotation Xrotation Yrotation\nJOINT B\n{\nOFFSET 0 1 0\nCHANNELS 3 Zrotation "
-        "Xrotation Yrotation\nJOINT C\n{\nOFFSET 0 1 0\nCHANNELS 3 Zrotation Xrotation "
-        "Yrotation\nJOINT D\n{\nOFFSET 0 1 0\nCHANNELS 3 Zrotation Xrotation Yrotation\n"
-        "End Site\n{\nOFFSET 0 1 0\n}\n}\n}\n}\n}\nMOTION\nFrames: 1\nFrame Time: 0.1\n"
-        "0.1 0.2 0.3 10 20 30 15 -25 5 40 10 -20 -30 5 60\n");
-    enum { JOINTS = 5 };
-    assert_int_equal(clip->joint_count, JOINTS);
-    double in_r[4 * JOINTS], in_t[3 * JOINTS], out_r[2][4 * JOINTS], out_t[2][3 * JOINTS];
-    double trace[2][40];
-    assert_int_equal(bvh_clip_frame_pose(clip, 0, in_r, in_t), 0);
-    const int chains[][2] = {{0, 4}, {4, 1}};
-    uint64_t seed = UINT64_C(0xa7c);
-    for (size_t c = 0; c < sizeof chains / sizeof chains[0]; c++) {
-        ik_chain *chain[2];
-        for (int s = 0; s < 2; s++)
-            assert_int_equal(ik_chain_new(clip, chains[c][0], chains[c][1], &chain[s], NULL), 0);
-        ik_ccd_use_portable(chain[1], true);
-        for (int t = 0; t < 150; t++) {
-            double target[3];
-            for (int k = 0; k < 3; k++)
-                target[k] = support_random_range(&seed, -3.5, 3.5);
-            ik_options options = {.solver = IK_CCD, .max_iterations = 40};
-            ik_result result[2] = {{.trace = trace[0]}, {.trace = trace[1]}};
-            for (int s = 0; s < 2; s++)
-                assert_int_equal(ik_solve(chain[s], &options, in_r, in_t, target, out_r[s],
-                                          out_t[s], &result[s], NULL), 0);
-            assert_int_equal(result[0].iterations, result[1].iterations);
-            if (memcmp(out_r[0], out_r[1], sizeof out_r[0]) != 0 ||
-                memcmp(out_t[0], out_t[1], sizeof out_t[0]) != 0 ||
-                memcmp(trace[0], trace[1], (size_t)result[0].iterations * sizeof(double)) != 0)
-                fail_msg("chain %zu, target %d: the AVX and portable sweeps differ", c, t);
-        }
-        ik_chain_free(chain[0]);
-        ik_chain_free(chain[1]);
-    }
-    bvh_clip_free(clip);
-}
-
 int main(void)
 {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_deferred_sweep_matches_eager_sweep),
         cmocka_unit_test(test_turn_at_extreme_angles),
         cmocka_unit_test(test_same_pose_memo_is_exact),
-        cmocka_unit_test(test_avx_sweep_matches_portable_sweep),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
