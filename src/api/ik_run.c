@@ -7,6 +7,8 @@
 #include "api/ik_run.h"
 
 #include <math.h>
+#include <pthread.h>
+#include <stddef.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -51,8 +53,9 @@ enum { PLAN_MAX_LIMITS = IK_MAX_LIMITS };
 struct ik_plan {
     const bvh_clip *clip;
     ik_chain *chain;
-    ik_options options;          /* options.limits points at `limits` */
+    ik_options options;          /* the goal's; options.limits points at `limits` */
     ik_limit limits[PLAN_MAX_LIMITS];
+    int limit_count;             /* of `limits` that apply */
     ik_limits_mode applied;      /* what the limits are */
     double target[3];
     ik_space space;
@@ -64,36 +67,63 @@ struct ik_plan {
     double pole_distance;        /* clip units from the base, the limb's rest length */
     double *fk_positions;        /* joint_count × 3, for the default pole */
     double *fk_orientations;     /* joint_count × 4 */
+    /* pooled plans (home != NULL): the key they are handed out again for */
+    ik_clip_cache *home;
+    char start_name[IK_NAME_MAX];
+    char end_name[IK_NAME_MAX];
+    ik_solver solver;
+    bool goal_pole;
+    ik_limits_mode mode;
+    /* the buffers of ik_run's solves with this plan (grown as needed) */
+    double *block;
+    size_t block_doubles;
 };
 
-/* The human limits and the default pole of a plan (IK_LIMITS_HUMAN). A
- * clip that is not humanoid, or whose rest gives no facing, gets none. */
-static int plan_human(ik_plan *plan, bvhd_error *err)
-{
-    const bvh_clip *clip = plan->clip;
+struct ik_clip_cache {
+    const bvh_clip *clip;
+    bool humanoid;               /* map and rest hold the clip's (else: no human limits) */
     humanoid_map map;
     humanoid_rest rest;
+    pthread_mutex_t lock;        /* guards what follows */
+    int idle_count;
+    ik_plan *idle[IK_CLIP_CACHE_PLANS]; /* least recently given back first */
+    unsigned long built, reused;
+};
+
+/* The clip's humanoid map and rest into *map, *rest: 1 when usable, 0 when
+ * the clip is not humanoid or its rest gives no facing, or BVHD_E_NOMEM. */
+static int humanoid_of(const bvh_clip *clip, humanoid_map *map, humanoid_rest *rest,
+                       bvhd_error *err)
+{
     bvhd_error quiet = {0};
-    if (humanoid_map_build(clip, NULL, 0, &map, &quiet) || !map.humanoid)
+    if (humanoid_map_build(clip, NULL, 0, map, &quiet) || !map->humanoid)
         return 0;
-    int rc = humanoid_rest_build(clip, &map, NULL, &rest, &quiet);
+    int rc = humanoid_rest_build(clip, map, NULL, rest, &quiet);
     if (rc == BVHD_E_NOMEM)
         return bvhd_error_set(err, rc, 0, 0, "out of memory");
-    if (rc)
+    return rc ? 0 : 1;
+}
+
+/* The human limits and the default pole of a plan (IK_LIMITS_HUMAN), from
+ * the clip's map and rest (NULL: the clip is not humanoid, none). */
+static int plan_human(ik_plan *plan, const humanoid_map *map, const humanoid_rest *rest,
+                      bvhd_error *err)
+{
+    const bvh_clip *clip = plan->clip;
+    if (map == NULL)
         return 0;
     int count;
     const int *path = ik_chain_joints(plan->chain, &count);
     int limit_count = 0;
     for (int k = 0; k < count && limit_count < PLAN_MAX_LIMITS; k++)
-        if (ik_human_limit(&map, &rest, path[k], &plan->limits[limit_count]))
+        if (ik_human_limit(map, rest, path[k], &plan->limits[limit_count]))
             limit_count++;
     if (limit_count > 0) {
-        plan->options.limits = plan->limits;
-        plan->options.limit_count = limit_count;
+        plan->limit_count = limit_count;
         plan->applied = IK_LIMITS_HUMAN;
     }
     if (plan->options.solver == IK_TWO_BONE && !plan->options.has_pole && count == 3 &&
-        ik_human_pole(&map, &rest, path[0], path[1], path[2], &plan->pole_frame,
+        ik_human_pole(map, rest, path[0], path[1], path[2], &plan->pole_frame,
                       plan->pole_direction)) {
         size_t joints = (size_t)clip->joint_count;
         plan->fk_positions = malloc(joints * 3 * sizeof(double));
@@ -131,7 +161,32 @@ static int resolve_joint(const bvh_clip *clip, const char *role, const char *nam
     return joint >= 0 ? joint : unknown_joint(clip, role, name, err);
 }
 
-int ik_plan_new(const bvh_clip *clip, const ik_goal *goal, ik_plan **plan_out, bvhd_error *err)
+/* What a plan takes from the goal itself, each time it is handed out: the
+ * options (with the plan's limits), the target and its space. */
+static void plan_apply_goal(ik_plan *plan, const ik_goal *goal)
+{
+    plan->options = goal->options;
+    plan->options.limits = plan->limit_count > 0 ? plan->limits : NULL;
+    plan->options.limit_count = plan->limit_count;
+    plan->space = goal->space;
+    memcpy(plan->target, goal->target, sizeof plan->target);
+}
+
+/* Frees the plan and everything it holds (never gives it back). */
+static void plan_destroy(ik_plan *plan)
+{
+    if (plan == NULL)
+        return;
+    ik_chain_free(plan->chain);
+    free(plan->fk_positions);
+    free(plan->fk_orientations);
+    free(plan->block);
+    free(plan);
+}
+
+/* ik_plan_new, with the humanoid map and rest of `cache` when given. */
+static int plan_build(const bvh_clip *clip, const ik_clip_cache *cache, const ik_goal *goal,
+                      ik_plan **plan_out, bvhd_error *err)
 {
     *plan_out = NULL;
     int start = resolve_joint(clip, "start", goal->start, err);
@@ -145,14 +200,15 @@ int ik_plan_new(const bvh_clip *clip, const ik_goal *goal, ik_plan **plan_out, b
     int named_count = goal->limits_mode == IK_LIMITS_EXPLICIT ? goal->limit_count : 0;
     if (named_count < 0 || named_count > IK_MAX_LIMITS)
         return bvhd_error_set(err, BVHD_E_ARGUMENT, 0, 0, "at most %d limits", IK_MAX_LIMITS);
-    ik_plan *plan = calloc(1, sizeof *plan);
+    ik_plan *plan = malloc(sizeof *plan);
     if (plan == NULL)
         return bvhd_error_set(err, BVHD_E_NOMEM, 0, 0, "out of memory");
+    /* everything but the limits table, which is written up to limit_count */
+    memset(plan, 0, offsetof(ik_plan, limits));
+    memset(&plan->limit_count, 0, sizeof *plan - offsetof(ik_plan, limit_count));
     plan->clip = clip;
     plan->options = goal->options;
-    plan->space = goal->space;
     plan->applied = IK_LIMITS_NONE;
-    memcpy(plan->target, goal->target, sizeof plan->target);
     for (int i = 0; i < named_count; i++) {
         const ik_named_limit *named = &goal->limits[i];
         int joint = resolve_joint(clip, "limit", named->joint, err);
@@ -165,29 +221,142 @@ int ik_plan_new(const bvh_clip *clip, const ik_goal *goal, ik_plan **plan_out, b
         memcpy(plan->limits[i].euler_min_deg, named->euler_min_deg, sizeof named->euler_min_deg);
         memcpy(plan->limits[i].euler_max_deg, named->euler_max_deg, sizeof named->euler_max_deg);
     }
-    plan->options.limits = named_count > 0 ? plan->limits : NULL;
-    plan->options.limit_count = named_count;
+    plan->limit_count = named_count;
     if (goal->limits_mode == IK_LIMITS_EXPLICIT)
         plan->applied = named_count > 0 ? IK_LIMITS_EXPLICIT : IK_LIMITS_NONE;
     int rc = ik_chain_new(clip, start, end, &plan->chain, err);
-    if (rc == 0 && goal->limits_mode == IK_LIMITS_HUMAN)
-        rc = plan_human(plan, err);
+    if (rc == 0 && goal->limits_mode == IK_LIMITS_HUMAN) {
+        if (cache) {
+            rc = plan_human(plan, cache->humanoid ? &cache->map : NULL, &cache->rest, err);
+        } else {
+            humanoid_map map;
+            humanoid_rest rest;
+            rc = humanoid_of(clip, &map, &rest, err);
+            if (rc >= 0)
+                rc = plan_human(plan, rc ? &map : NULL, &rest, err);
+        }
+    }
     if (rc) {
-        ik_plan_free(plan);
+        plan_destroy(plan);
         return rc;
     }
+    plan_apply_goal(plan, goal);
     *plan_out = plan;
     return 0;
+}
+
+int ik_plan_new(const bvh_clip *clip, const ik_goal *goal, ik_plan **plan_out, bvhd_error *err)
+{
+    return plan_build(clip, NULL, goal, plan_out, err);
 }
 
 void ik_plan_free(ik_plan *plan)
 {
     if (plan == NULL)
         return;
-    ik_chain_free(plan->chain);
-    free(plan->fk_positions);
-    free(plan->fk_orientations);
-    free(plan);
+    ik_clip_cache *cache = plan->home;
+    if (cache == NULL) {
+        plan_destroy(plan);
+        return;
+    }
+    ik_plan *evicted = NULL;
+    pthread_mutex_lock(&cache->lock);
+    if (cache->idle_count == IK_CLIP_CACHE_PLANS) {
+        evicted = cache->idle[0];
+        memmove(cache->idle, cache->idle + 1, (IK_CLIP_CACHE_PLANS - 1) * sizeof *cache->idle);
+        cache->idle_count--;
+    }
+    cache->idle[cache->idle_count++] = plan;
+    pthread_mutex_unlock(&cache->lock);
+    plan_destroy(evicted);
+}
+
+/* ---- per clip ------------------------------------------------------------ */
+
+int ik_clip_cache_new(const bvh_clip *clip, ik_clip_cache **cache_out, bvhd_error *err)
+{
+    *cache_out = NULL;
+    ik_clip_cache *cache = calloc(1, sizeof *cache);
+    if (cache == NULL)
+        return bvhd_error_set(err, BVHD_E_NOMEM, 0, 0, "out of memory");
+    cache->clip = clip;
+    int rc = humanoid_of(clip, &cache->map, &cache->rest, err);
+    if (rc < 0) {
+        free(cache);
+        return rc;
+    }
+    cache->humanoid = rc == 1;
+    if (pthread_mutex_init(&cache->lock, NULL)) {
+        free(cache);
+        return bvhd_error_set(err, BVHD_E_NOMEM, 0, 0, "out of memory (mutex)");
+    }
+    *cache_out = cache;
+    return 0;
+}
+
+void ik_clip_cache_free(ik_clip_cache *cache)
+{
+    if (cache == NULL)
+        return;
+    for (int i = 0; i < cache->idle_count; i++)
+        plan_destroy(cache->idle[i]);
+    pthread_mutex_destroy(&cache->lock);
+    free(cache);
+}
+
+void ik_clip_cache_stats_get(ik_clip_cache *cache, ik_clip_cache_stats *out)
+{
+    pthread_mutex_lock(&cache->lock);
+    out->built = cache->built;
+    out->reused = cache->reused;
+    pthread_mutex_unlock(&cache->lock);
+}
+
+/* Whether an idle plan is the one `goal` would build. */
+static bool plan_fits(const ik_plan *plan, const ik_goal *goal)
+{
+    return plan->solver == goal->options.solver && plan->goal_pole == goal->options.has_pole &&
+           plan->mode == goal->limits_mode && strcmp(plan->start_name, goal->start) == 0 &&
+           strcmp(plan->end_name, goal->end) == 0;
+}
+
+int ik_plan_take(ik_clip_cache *cache, const ik_goal *goal, ik_plan **plan_out,
+                 bvhd_error *err)
+{
+    *plan_out = NULL;
+    bool poolable = goal->limits_mode == IK_LIMITS_HUMAN || goal->limits_mode == IK_LIMITS_NONE;
+    ik_plan *plan = NULL;
+    pthread_mutex_lock(&cache->lock);
+    for (int i = cache->idle_count - 1; poolable && i >= 0; i--)
+        if (plan_fits(cache->idle[i], goal)) {
+            plan = cache->idle[i];
+            memmove(cache->idle + i, cache->idle + i + 1,
+                    (size_t)(cache->idle_count - i - 1) * sizeof *cache->idle);
+            cache->idle_count--;
+            cache->reused++;
+            break;
+        }
+    if (plan == NULL)
+        cache->built++;
+    pthread_mutex_unlock(&cache->lock);
+    if (plan) {
+        plan_apply_goal(plan, goal);
+        *plan_out = plan;
+        return 0;
+    }
+    int rc = plan_build(cache->clip, cache, goal, &plan, err);
+    if (rc)
+        return rc;
+    if (poolable && strlen(goal->start) < IK_NAME_MAX && strlen(goal->end) < IK_NAME_MAX) {
+        plan->home = cache;
+        snprintf(plan->start_name, sizeof plan->start_name, "%s", goal->start);
+        snprintf(plan->end_name, sizeof plan->end_name, "%s", goal->end);
+        plan->solver = goal->options.solver;
+        plan->goal_pole = goal->options.has_pole;
+        plan->mode = goal->limits_mode;
+    }
+    *plan_out = plan;
+    return 0;
 }
 
 ik_limits_mode ik_plan_limits(const ik_plan *plan)
@@ -301,9 +470,25 @@ static int starting_pose(const bvh_clip *clip, const ik_request *request, double
     return bvhd_error_set(err, BVHD_E_ARGUMENT, 0, 0, "unknown pose source");
 }
 
-/* Solve; with `want_pose`, also the solved pose's FK and channel row. */
-static int solve(const bvh_clip *clip, const ik_request *request, bool want_pose,
-                 ik_solution *out, ik_summary *summary_out, bvhd_error *err)
+/* The plan's buffer of at least `doubles` values (grown, contents not
+ * kept), or NULL when out of memory. */
+static double *plan_block(ik_plan *plan, size_t doubles)
+{
+    if (plan->block_doubles < doubles) {
+        double *grown = malloc(doubles * sizeof *grown);
+        if (grown == NULL)
+            return NULL;
+        free(plan->block);
+        plan->block = grown;
+        plan->block_doubles = doubles;
+    }
+    return plan->block;
+}
+
+/* Solve (on the clip of `cache` when it is given); with `want_pose`, also
+ * the solved pose's FK and channel row. */
+static int solve(const bvh_clip *clip, ik_clip_cache *cache, const ik_request *request,
+                 bool want_pose, ik_solution *out, ik_summary *summary_out, bvhd_error *err)
 {
     const ik_goal *goal = &request->goal;
     size_t joints = (size_t)clip->joint_count;
@@ -313,12 +498,12 @@ static int solve(const bvh_clip *clip, const ik_request *request, bool want_pose
         return bvhd_error_set(err, BVHD_E_ARGUMENT, 0, 0, "iterations must be 1 .. %d",
                               IK_MAX_ITERATIONS);
     ik_plan *plan;
-    int rc = ik_plan_new(clip, goal, &plan, err);
+    int rc = cache ? ik_plan_take(cache, goal, &plan, err) : ik_plan_new(clip, goal, &plan, err);
     if (rc)
         return rc;
     /* one block: input pose, output pose, FK, trace, channel row */
     size_t doubles = joints * (7 + 7 + 7) + (size_t)iterations + (size_t)clip->channel_count;
-    double *block = malloc(doubles * sizeof *block);
+    double *block = plan_block(plan, doubles);
     if (block == NULL) {
         ik_plan_free(plan);
         return bvhd_error_set(err, BVHD_E_NOMEM, 0, 0, "out of memory");
@@ -342,7 +527,6 @@ static int solve(const bvh_clip *clip, const ik_request *request, bool want_pose
         *summary_out = (ik_summary){result.reached, result.error, result.iterations, elapsed};
     if (rc || !want_pose) {
         ik_plan_free(plan);
-        free(block);
         return rc;
     }
     fk_pose(clip, out_r, out_t, pos, ori);
@@ -353,7 +537,7 @@ static int solve(const bvh_clip *clip, const ik_request *request, bool want_pose
         .trace = trace, .elapsed_us = elapsed, .space = goal->space, .frame = frame_number,
         .time_s = time_s, .positions = pos, .orientations = ori, .rotations = out_r,
         .root_position = out_t, .channels = row, .limits = ik_plan_limits(plan),
-        .owned_plan = plan, .owned_block = block};
+        .owned_plan = plan};
     out->chain = ik_chain_joints(ik_plan_chain(plan), &out->chain_count);
     memcpy(out->target, target_world, sizeof out->target);
     out->has_pole = ik_plan_pole(plan, out->pole);
@@ -363,13 +547,18 @@ static int solve(const bvh_clip *clip, const ik_request *request, bool want_pose
 int ik_run_solve(const bvh_clip *clip, const ik_request *request, ik_solution *out,
                  bvhd_error *err)
 {
-    return solve(clip, request, true, out, NULL, err);
+    return solve(clip, NULL, request, true, out, NULL, err);
+}
+
+int ik_run_solve_cached(ik_clip_cache *cache, const ik_request *request, ik_solution *out,
+                        bvhd_error *err)
+{
+    return solve(cache->clip, cache, request, true, out, NULL, err);
 }
 
 void ik_solution_fini(ik_solution *solution)
 {
     ik_plan_free(solution->owned_plan);
-    free(solution->owned_block);
     memset(solution, 0, sizeof *solution);
 }
 
@@ -379,7 +568,7 @@ int ik_run(const bvh_clip *clip, const ik_request *request, json_t **result_out,
     if (result_out)
         *result_out = NULL;
     ik_solution solution;
-    int rc = solve(clip, request, result_out != NULL, &solution, summary_out, err);
+    int rc = solve(clip, NULL, request, result_out != NULL, &solution, summary_out, err);
     if (rc || result_out == NULL)
         return rc;
     *result_out = api_ik_result_new(&solution);

@@ -96,7 +96,53 @@ typedef struct ik_plan ik_plan;
  * closest joint name when one is close), BVHD_E_ARGUMENT for a chain that
  * cannot be built. *plan_out is NULL on failure. */
 int ik_plan_new(const bvh_clip *clip, const ik_goal *goal, ik_plan **plan_out, bvhd_error *err);
+
+/* Frees the plan; a plan that came from an ik_clip_cache goes back to it
+ * instead (to be handed out again for the same chain). NULL is a no-op. */
 void ik_plan_free(ik_plan *plan);
+
+/* ---- per clip: what every plan of one clip shares ------------------------
+ *
+ * An ik_clip_cache belongs to one clip (which must outlive it) and is built
+ * once for it: the clip's humanoid map and normalised rest (what human
+ * limits and default poles are computed from, otherwise rebuilt by every
+ * ik_plan_new), and a small pool of idle plans keyed by the chain's joint
+ * names, the solver, whether a pole is given and the limits mode (explicit
+ * limits are never pooled). A plan is taken out of the pool by one caller
+ * at a time and given back by ik_plan_free, so solves on different threads
+ * never share a chain's scratch memory. The humanoid part never changes
+ * after ik_clip_cache_new; the pool is guarded by a mutex held only to take
+ * or give back a plan. A replaced clip gets a new cache with its clip: no
+ * plan or map of the old clip can be handed out for it.
+ */
+typedef struct ik_clip_cache ik_clip_cache;
+
+/* Idle plans kept per clip cache; a plan given back to a full pool
+ * replaces the least recently given one (which is freed). */
+enum { IK_CLIP_CACHE_PLANS = 4 };
+
+/* A new cache of `clip` (its humanoid map and rest built now). Returns 0,
+ * or BVHD_E_NOMEM (*cache_out NULL). A clip that is not humanoid gets a
+ * cache all the same (its plans get no human limits, as with ik_plan_new). */
+int ik_clip_cache_new(const bvh_clip *clip, ik_clip_cache **cache_out, bvhd_error *err);
+
+/* Frees the cache and its idle plans. Every plan taken from it must have
+ * been given back (ik_plan_free) before. NULL is a no-op. */
+void ik_clip_cache_free(ik_clip_cache *cache);
+
+/* As ik_plan_new on the cache's clip, with the cache's humanoid map and
+ * rest, and an idle plan of the same key reused when the pool has one (its
+ * target, space and options are then the goal's). Same results and errors
+ * as ik_plan_new. Give the plan back with ik_plan_free. */
+int ik_plan_take(ik_clip_cache *cache, const ik_goal *goal, ik_plan **plan_out,
+                 bvhd_error *err);
+
+/* Pool counters (for tests): plans built and plans reused. */
+typedef struct {
+    unsigned long built;
+    unsigned long reused;
+} ik_clip_cache_stats;
+void ik_clip_cache_stats_get(ik_clip_cache *cache, ik_clip_cache_stats *out);
 
 /* The clip the plan was resolved against; its chain. */
 const bvh_clip *ik_plan_clip(const ik_plan *plan);
@@ -155,14 +201,19 @@ typedef struct {
     ik_limits_mode limits;
     bool has_pole;
     double pole[3];
-    ik_plan *owned_plan;
-    double *owned_block;
+    ik_plan *owned_plan;          /* its buffers hold the arrays above */
 } ik_solution;
 
 /* Solve the request on `clip` into *out (filled on success only; release
  * it with ik_solution_fini). Errors as ik_run's. */
 int ik_run_solve(const bvh_clip *clip, const ik_request *request, ik_solution *out,
                  bvhd_error *err);
+
+/* The same on the clip of `cache`, its plan from ik_plan_take (the
+ * solution's buffers are the plan's, kept with it between solves). The
+ * result is ik_run_solve's on that clip, number for number. */
+int ik_run_solve_cached(ik_clip_cache *cache, const ik_request *request, ik_solution *out,
+                        bvhd_error *err);
 void ik_solution_fini(ik_solution *solution);
 
 /* Solve the request on `clip`. On success returns 0 and, when result_out

@@ -677,7 +677,7 @@ void h_ik(const handler_context *ctx, const http_request *request, http_response
         http_fail(response, API_E_BAD_ARGUMENT,
                   "$.channels: must be %d numbers (one MOTION row of clip '%s'), not %d",
                   clip->channel_count, e->id, ik.channel_count);
-    } else if (ik_run_solve(clip, &ik.ik, &solution, &core)) {
+    } else if (ik_run_solve_cached(e->ik, &ik.ik, &solution, &core)) {
         fail_core(response, &core);
     } else {
         /* the result object written straight to text, 12 digits (the

@@ -103,6 +103,7 @@ static void entry_free(store_entry *e)
         frame_cache_drop_owner(e->cache, e);
         frame_cache_release(e->cache);
     }
+    ik_clip_cache_free(e->ik);
     free(e->rest_positions);
     free(e->rest_orientations);
     bvh_clip_free(e->clip);
@@ -124,7 +125,8 @@ store_entry *store_entry_new(const char *id, bvh_clip *clip, int json_precision)
     e->id = strdup(id);
     e->rest_positions = malloc((joints ? joints : 1) * 3 * sizeof(double));
     e->rest_orientations = malloc((joints ? joints : 1) * 4 * sizeof(double));
-    if (!e->id || !e->rest_positions || !e->rest_orientations) {
+    if (!e->id || !e->rest_positions || !e->rest_orientations ||
+        ik_clip_cache_new(clip, &e->ik, NULL)) {
         entry_free(e);
         return NULL;
     }

@@ -19,6 +19,7 @@
 #include <stdatomic.h>
 #include <stddef.h>
 
+#include "api/ik_run.h"
 #include "core/bvh.h"
 #include "server/files.h"
 #include "server/frame_cache.h"
@@ -38,6 +39,10 @@ typedef struct store_entry {
     /* the store's frame cache, set (and retained) when first published;
      * NULL before: texts are then encoded and not kept */
     frame_cache *cache;
+    /* what every IK plan of this clip shares (humanoid map, rest, idle
+     * plans: api/ik_run.h), built with the entry; it belongs to this entry
+     * and clip only, so a replaced clip never solves with the old one's */
+    ik_clip_cache *ik;
     /* the clips_dir file this entry was read from or written to, set before
      * publishing (all zero: none): the clips watcher skips a file whose
      * identity is the served entry's (see server/library.h) */
@@ -60,7 +65,7 @@ void store_set_frame_cache_bytes(store *s, size_t bytes);
 void store_frame_cache_stats(store *s, frame_cache_stats *out);
 
 /* Make an entry of a parsed clip (takes ownership of clip): computes the
- * rest pose. Returns NULL when out of memory (the clip is freed then). */
+ * rest pose and the clip's IK cache (entry->ik). Returns NULL when out of memory (the clip is freed then). */
 store_entry *store_entry_new(const char *id, bvh_clip *clip, int json_precision);
 
 /* Publish entry under its id, replacing any previous one (which is
