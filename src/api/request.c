@@ -10,6 +10,7 @@
 #include <jansson.h>
 #include <limits.h>
 #include <math.h>
+#include <stddef.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -241,9 +242,16 @@ static api_code read_limits(json_t *object, ik_goal *goal, api_error *err)
 }
 
 /* The IK fields shared by POST /ik and the stream's "ik" message. */
+/* Zero a goal but its table of limits (13 KB, written up to limit_count
+ * by read_limits and read no further by anyone). */
+static void goal_clear(ik_goal *goal)
+{
+    memset(goal, 0, offsetof(ik_goal, limits));
+}
+
 static api_code read_goal(json_t *object, ik_goal *goal, api_error *err)
 {
-    memset(goal, 0, sizeof *goal);
+    goal_clear(goal);
     api_code rc = read_string(object, "$", "start", true, "must be a joint name", goal->start,
                               sizeof goal->start, err);
     if (!rc)
@@ -409,7 +417,14 @@ int api_decode_ik(const char *body, size_t length, ik_http_request *out, api_err
 {
     static const char *const known[] = {"clip", "frame", "t", "loop", "rest", "channels",
                                         IK_GOAL_FIELDS, NULL};
-    memset(out, 0, sizeof *out);
+    /* all zero but the goal's limits table (see goal_clear) */
+    memset(out->clip, 0, sizeof out->clip);
+    ik_goal *goal = &out->ik.goal;
+    goal_clear(goal);
+    memset((char *)&out->ik + offsetof(ik_request, source), 0,
+           sizeof out->ik - offsetof(ik_request, source));
+    out->channels = NULL;
+    out->channel_count = 0;
     json_t *object = load_object(body, length, known, err);
     if (object == NULL)
         return err ? err->code : API_E_BAD_JSON;
