@@ -134,6 +134,38 @@ static const char digit_pairs[201] =
     "40414243444546474849505152535455565758596061626364656667686970717273747576777879"
     "8081828384858687888990919293949596979899";
 
+/* The 2 * PAIRS decimal digits of value (< 100^PAIRS, PAIRS 1..4) into
+ * out, leading zeros included, two at a time without a division:
+ * f = value * M with M = ceil(2^57 / 100^(PAIRS-1)) holds value /
+ * 100^(PAIRS-1) in fixed point with 57 fraction bits, high by less than
+ * value / 2^57 < 10^-9 of a unit. The integer part is the first pair; the
+ * fraction times 100 gives the next pair, and so on. The fraction is a
+ * multiple of 100^-(PAIRS-1) and the excess stays below that through the
+ * multiplications by 100, so every floor is exact; f and each fraction
+ * times 100 stay below 2^64. (Checked on every value below 10^8.) */
+#define FRACTION_BITS 57
+#define PUT_PAIR(out, f)                                                   \
+    do {                                                                   \
+        memcpy((out), digit_pairs + 2 * ((f) >> FRACTION_BITS), 2);        \
+        (f) = ((f) & ((1ULL << FRACTION_BITS) - 1)) * 100u;                \
+    } while (0)
+
+static inline void put_digits8(char *out, uint32_t value)
+{
+    uint64_t f = (uint64_t)value * ((1ULL << FRACTION_BITS) / 1000000u + 1);
+    PUT_PAIR(out, f);
+    PUT_PAIR(out + 2, f);
+    PUT_PAIR(out + 4, f);
+    memcpy(out + 6, digit_pairs + 2 * (f >> FRACTION_BITS), 2);
+}
+
+static inline void put_digits4(char *out, uint32_t value)
+{
+    uint64_t f = (uint64_t)value * ((1ULL << FRACTION_BITS) / 100u + 1);
+    PUT_PAIR(out, f);
+    memcpy(out + 2, digit_pairs + 2 * (f >> FRACTION_BITS), 2);
+}
+
 /* The `count` (0..9) low decimal digits of value into out, leading zeros
  * included. */
 static void put_digits(char *out, uint32_t value, int count)
@@ -156,10 +188,22 @@ static size_t layout(int negative, uint64_t digits, int exponent10, int precisio
                      char *buf)
 {
     char d[20];
-    if (precision > 8) { /* two 32-bit halves: no 64-bit division per digit */
+    if (precision > 8) { /* 8 digits at a time: no division per digit */
         uint32_t low = (uint32_t)(digits % 100000000u);
-        put_digits(d + precision - 8, low, 8);
-        put_digits(d, (uint32_t)(digits / 100000000u), precision - 8);
+        put_digits8(d + precision - 8, low);
+        uint32_t high = (uint32_t)(digits / 100000000u); /* precision - 8 <= 9 digits */
+        if (precision == 16) {
+            put_digits8(d, high);
+        } else if (precision == 17) {
+            d[0] = (char)('0' + high / 100000000u);
+            put_digits8(d + 1, high % 100000000u);
+        } else if (precision == 12) { /* POST /ik's */
+            put_digits4(d, high);
+        } else {
+            put_digits(d, high, precision - 8);
+        }
+    } else if (precision == 8) {
+        put_digits8(d, (uint32_t)digits);
     } else {
         put_digits(d, (uint32_t)digits, precision);
     }
