@@ -187,7 +187,12 @@ static void put_digits(char *out, uint32_t value, int count)
 static size_t layout(int negative, uint64_t digits, int exponent10, int precision, int json,
                      char *buf)
 {
-    char d[20];
+    /* The copies below move a fixed DIGITS_COPY bytes (no length-dependent
+     * memcpy call per number): d has room for a copy from any digit, and
+     * buf (DTOA_BUFFER_SIZE) for one at any place the text reaches; bytes
+     * past the text's end are overwritten or left past its NUL. */
+    enum { DIGITS_COPY = 17 };
+    char d[2 * DIGITS_COPY + 2];
     if (precision > 8) { /* 8 digits at a time: no division per digit */
         uint32_t low = (uint32_t)(digits % 100000000u);
         put_digits8(d + precision - 8, low);
@@ -218,7 +223,7 @@ static size_t layout(int negative, uint64_t digits, int exponent10, int precisio
         *p++ = d[0];
         if (count > 1) {
             *p++ = '.';
-            memcpy(p, d + 1, (size_t)count - 1);
+            memcpy(p, d + 1, DIGITS_COPY);
             p += count - 1;
         }
         *p++ = 'e';
@@ -238,27 +243,27 @@ static size_t layout(int negative, uint64_t digits, int exponent10, int precisio
     } else if (x >= 0) {
         int integer_digits = x + 1;
         if (count <= integer_digits) {
-            memcpy(p, d, (size_t)count);
+            memcpy(p, d, DIGITS_COPY);
             p += count;
-            memset(p, '0', (size_t)(integer_digits - count));
+            memset(p, '0', DIGITS_COPY);
             p += integer_digits - count;
             if (json) {
                 *p++ = '.';
                 *p++ = '0';
             }
         } else {
-            memcpy(p, d, (size_t)integer_digits);
+            memcpy(p, d, DIGITS_COPY);
             p += integer_digits;
             *p++ = '.';
-            memcpy(p, d + integer_digits, (size_t)(count - integer_digits));
+            memcpy(p, d + integer_digits, DIGITS_COPY);
             p += count - integer_digits;
         }
     } else {
         *p++ = '0';
         *p++ = '.';
-        memset(p, '0', (size_t)(-x - 1));
+        memcpy(p, "000", 3);               /* -x - 1 <= 3 zeros: x >= -4 */
         p += -x - 1;
-        memcpy(p, d, (size_t)count);
+        memcpy(p, d, DIGITS_COPY);
         p += count;
     }
     *p = '\0';
