@@ -1,6 +1,12 @@
 /* encode.c - JSON objects of clips, frames and errors. */
 #include "api/encode.h"
 
+#include <stdint.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "api/dtoa.h"
+#include "core/fk.h"
 #include "core/humanoid.h"
 #include "core/sample.h"
 
@@ -93,9 +99,80 @@ json_t *api_ik_result_new(const ik_solution *s)
         "pole", s->has_pole ? numbers_new(s->pole, 3) : json_null());
 }
 
-void api_ik_result_write(jsonw *w, const ik_solution *s, const char *clip_id)
+/* ---- IK results, with the texts of a starting pose ---------------------- */
+
+api_pose_texts *api_pose_texts_new(const bvh_clip *clip, const double *local_rotations,
+                                   const double *local_translations, int precision)
+{
+    size_t joints = (size_t)clip->joint_count;
+    size_t count = joints * 11 + 3 + (size_t)clip->channel_count;
+    size_t text_room = count * DTOA_BUFFER_SIZE;
+    char *block = malloc(sizeof(api_pose_texts) + count * (sizeof(double) + sizeof(unsigned)) +
+                         text_room);
+    if (block == NULL)
+        return NULL;
+    api_pose_texts *pose = (api_pose_texts *)block;
+    double *values = (double *)(block + sizeof *pose);
+    unsigned *ends = (unsigned *)(values + count);
+    char *text = (char *)(ends + count);
+    fk_pose(clip, local_rotations, local_translations, values, values + joints * 3);
+    memcpy(values + joints * 7, local_rotations, joints * 4 * sizeof(double));
+    memcpy(values + joints * 11, local_translations, 3 * sizeof(double));
+    bvh_pose_to_channels(clip, local_rotations, local_translations, values + joints * 11 + 3);
+    size_t at = 0;
+    for (size_t i = 0; i < count; i++) {
+        at += dtoa_json(values[i], precision, text + at);
+        ends[i] = (unsigned)at;
+        text[at++] = ',';
+    }
+    *pose = (api_pose_texts){.count = (int)count, .precision = precision, .values = values,
+                             .ends = ends, .text = text};
+    /* the texts take far less than their room: give the rest back */
+    size_t used = (size_t)(text - block) + at;
+    char *shrunk = realloc(block, used ? used : 1);
+    if (shrunk == block || shrunk == NULL)
+        return pose;
+    /* moved: rebase the pointers */
+    pose = (api_pose_texts *)shrunk;
+    pose->values = (const double *)(shrunk + sizeof *pose);
+    pose->ends = (const unsigned *)(pose->values + count);
+    pose->text = (const char *)(pose->ends + count);
+    return pose;
+}
+
+/* `count` reals as one array, each from `pose` at index `first + i` when it
+ * is the same double there (pose may be NULL). */
+static void reals_from(jsonw *w, const double *values, size_t count, const api_pose_texts *pose,
+                       size_t first)
+{
+    if (pose == NULL) {
+        jsonw_reals(w, values, count);
+        return;
+    }
+    unsigned start = first ? pose->ends[first - 1] + 1 : 0;
+    jsonw_reals_known(w, values, count, pose->values + first, pose->text + start,
+                      pose->ends + first, start);
+}
+
+/* `count` w-vectors [[...],...] (see reals_from). */
+static void vectors_from(jsonw *w, const double *values, int count, int width,
+                         const api_pose_texts *pose, size_t first)
+{
+    jsonw_array_begin(w);
+    for (int j = 0; j < count; j++)
+        reals_from(w, values + (size_t)width * j, (size_t)width, pose,
+                   first + (size_t)width * (size_t)j);
+    jsonw_array_end(w);
+}
+
+void api_ik_result_write_pose(jsonw *w, const ik_solution *s, const char *clip_id,
+                              const api_pose_texts *pose)
 {
     const bvh_clip *clip = s->clip;
+    size_t joints = (size_t)clip->joint_count;
+    if (pose && (pose->precision != w->precision ||
+                 (size_t)pose->count != joints * 11 + 3 + (size_t)clip->channel_count))
+        pose = NULL;
     jsonw_object_begin(w);
     jsonw_key(w, "solver");
     jsonw_string(w, ik_solver_name(s->solver));
@@ -121,16 +198,23 @@ void api_ik_result_write(jsonw *w, const ik_solution *s, const char *clip_id)
     jsonw_key(w, "target");
     jsonw_reals(w, s->target, 3);
     jsonw_key(w, "frame");
-    api_frame_write(w, clip, s->frame, s->time_s, s->positions, s->orientations);
+    /* the FRAME object, as api_frame_write writes it */
+    jsonw_object_begin(w);
+    jsonw_key(w, "frame");
+    jsonw_int(w, s->frame);
+    jsonw_key(w, "time");
+    jsonw_real(w, s->time_s);
+    jsonw_key(w, "positions");
+    vectors_from(w, s->positions, clip->joint_count, 3, pose, 0);
+    jsonw_key(w, "orientations");
+    vectors_from(w, s->orientations, clip->joint_count, 4, pose, joints * 3);
+    jsonw_object_end(w);
     jsonw_key(w, "rotations");
-    jsonw_array_begin(w);
-    for (int j = 0; j < clip->joint_count; j++)
-        jsonw_reals(w, s->rotations + 4 * (size_t)j, 4);
-    jsonw_array_end(w);
+    vectors_from(w, s->rotations, clip->joint_count, 4, pose, joints * 7);
     jsonw_key(w, "root_position");
-    jsonw_reals(w, s->root_position, 3);
+    reals_from(w, s->root_position, 3, pose, joints * 11);
     jsonw_key(w, "channels");
-    jsonw_reals(w, s->channels, (size_t)clip->channel_count);
+    reals_from(w, s->channels, (size_t)clip->channel_count, pose, joints * 11 + 3);
     jsonw_key(w, "limits");
     jsonw_string(w, ik_limits_mode_name(s->limits));
     jsonw_key(w, "pole");
@@ -143,6 +227,11 @@ void api_ik_result_write(jsonw *w, const ik_solution *s, const char *clip_id)
         jsonw_string(w, clip_id);
     }
     jsonw_object_end(w);
+}
+
+void api_ik_result_write(jsonw *w, const ik_solution *s, const char *clip_id)
+{
+    api_ik_result_write_pose(w, s, clip_id, NULL);
 }
 
 static json_t *joint_new(const bvh_joint *joint)

@@ -52,6 +52,33 @@ json_t *api_ik_result_new(const ik_solution *solution);
  * appended when clip_id is not NULL (what POST /ik answers). */
 void api_ik_result_write(jsonw *w, const ik_solution *solution, const char *clip_id);
 
+/* The numbers of one pose of a clip, as IK results print them, and their
+ * texts at one precision: a solve changes only the joints its chain moves,
+ * so most numbers of a result from this pose are these, bit for bit, and
+ * their text is copied instead of formatted. `values` holds, in result
+ * order: positions (joint_count × 3, global), orientations (× 4, global),
+ * rotations (× 4, local), root_position (3), channels (channel_count): the
+ * result of a solve that moves nothing. Immutable once built. */
+typedef struct api_pose_texts {
+    int count;
+    int precision;            /* of the texts, as jsonw's */
+    const double *values;     /* count */
+    const unsigned *ends;     /* text of value i: text[i ? ends[i-1] + 1 : 0, ends[i]) */
+    const char *text;         /* the texts, one ',' between two (jsonw_reals_known's) */
+} api_pose_texts;
+
+/* The pose texts of the local pose (rotations, translations) of `clip` at
+ * `precision`: FK, channel row and texts computed now. One block: free()
+ * it. NULL when out of memory. */
+api_pose_texts *api_pose_texts_new(const bvh_clip *clip, const double *local_rotations,
+                                   const double *local_translations, int precision);
+
+/* api_ik_result_write, taking each number's text from `pose` (may be NULL)
+ * when the number is bit for bit the one at its place there and the
+ * precisions agree: the same bytes, fewer numbers formatted. */
+void api_ik_result_write_pose(jsonw *w, const ik_solution *solution, const char *clip_id,
+                              const api_pose_texts *pose);
+
 /* {"name","joints":[names],"parents":[...],"frames":[]}: the frame list
  * is empty, for the caller to append FRAME objects to. */
 json_t *api_fk_document_new(const bvh_clip *clip, const char *name);

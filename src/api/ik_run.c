@@ -8,6 +8,7 @@
 
 #include <math.h>
 #include <pthread.h>
+#include <stdatomic.h>
 #include <stddef.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -79,6 +80,12 @@ struct ik_plan {
     size_t block_doubles;
 };
 
+struct ik_frame_texts {
+    atomic_int references;
+    int frame;
+    api_pose_texts *texts;
+};
+
 struct ik_clip_cache {
     const bvh_clip *clip;
     bool humanoid;               /* map and rest hold the clip's (else: no human limits) */
@@ -88,6 +95,10 @@ struct ik_clip_cache {
     int idle_count;
     ik_plan *idle[IK_CLIP_CACHE_PLANS]; /* least recently given back first */
     unsigned long built, reused;
+    int frame_count;                    /* of frames[] */
+    ik_frame_texts *frames[IK_CLIP_CACHE_FRAMES]; /* least recently used first */
+    int asked[IK_CLIP_CACHE_FRAMES];    /* frames asked for once, not built; -1: none */
+    int asked_next;                     /* ring position */
 };
 
 /* The clip's humanoid map and rest into *map, *rest: 1 when usable, 0 when
@@ -286,6 +297,8 @@ int ik_clip_cache_new(const bvh_clip *clip, ik_clip_cache **cache_out, bvhd_erro
         return rc;
     }
     cache->humanoid = rc == 1;
+    for (int i = 0; i < IK_CLIP_CACHE_FRAMES; i++)
+        cache->asked[i] = -1;
     if (pthread_mutex_init(&cache->lock, NULL)) {
         free(cache);
         return bvhd_error_set(err, BVHD_E_NOMEM, 0, 0, "out of memory (mutex)");
@@ -300,6 +313,8 @@ void ik_clip_cache_free(ik_clip_cache *cache)
         return;
     for (int i = 0; i < cache->idle_count; i++)
         plan_destroy(cache->idle[i]);
+    for (int i = 0; i < cache->frame_count; i++)
+        ik_frame_texts_release(cache->frames[i]);
     pthread_mutex_destroy(&cache->lock);
     free(cache);
 }
@@ -310,6 +325,90 @@ void ik_clip_cache_stats_get(ik_clip_cache *cache, ik_clip_cache_stats *out)
     out->built = cache->built;
     out->reused = cache->reused;
     pthread_mutex_unlock(&cache->lock);
+}
+
+/* ---- texts of starting poses ---------------------------------------------- */
+
+const api_pose_texts *ik_frame_texts_get(const ik_frame_texts *texts)
+{
+    return texts ? texts->texts : NULL;
+}
+
+void ik_frame_texts_release(ik_frame_texts *texts)
+{
+    if (texts && atomic_fetch_sub_explicit(&texts->references, 1, memory_order_acq_rel) == 1) {
+        free(texts->texts);
+        free(texts);
+    }
+}
+
+/* The texts of frame `frame` built now (two references), or NULL. */
+static ik_frame_texts *frame_texts_build(const bvh_clip *clip, int frame, int precision)
+{
+    size_t joints = (size_t)clip->joint_count;
+    double *pose = malloc((joints ? joints : 1) * 7 * sizeof *pose);
+    ik_frame_texts *texts = malloc(sizeof *texts);
+    if (pose == NULL || texts == NULL) {
+        free(pose);
+        free(texts);
+        return NULL;
+    }
+    bvh_clip_frame_pose(clip, frame, pose, pose + joints * 4);
+    texts->texts = api_pose_texts_new(clip, pose, pose + joints * 4, precision);
+    free(pose);
+    if (texts->texts == NULL) {
+        free(texts);
+        return NULL;
+    }
+    texts->frame = frame;
+    atomic_init(&texts->references, 2);
+    return texts;
+}
+
+ik_frame_texts *ik_clip_cache_frame_texts(ik_clip_cache *cache, int frame, int precision)
+{
+    if (frame < 0 || frame >= cache->clip->frame_count)
+        return NULL;
+    pthread_mutex_lock(&cache->lock);
+    for (int i = cache->frame_count - 1; i >= 0; i--) {
+        ik_frame_texts *found = cache->frames[i];
+        if (found->frame == frame && found->texts->precision == precision) {
+            atomic_fetch_add_explicit(&found->references, 1, memory_order_relaxed);
+            memmove(cache->frames + i, cache->frames + i + 1,
+                    (size_t)(cache->frame_count - i - 1) * sizeof *cache->frames);
+            cache->frames[cache->frame_count - 1] = found;
+            pthread_mutex_unlock(&cache->lock);
+            return found;
+        }
+    }
+    bool again = false;
+    for (int i = 0; i < IK_CLIP_CACHE_FRAMES; i++)
+        if (cache->asked[i] == frame) {
+            cache->asked[i] = -1;
+            again = true;
+        }
+    if (!again) {
+        cache->asked[cache->asked_next] = frame;
+        cache->asked_next = (cache->asked_next + 1) % IK_CLIP_CACHE_FRAMES;
+    }
+    pthread_mutex_unlock(&cache->lock);
+    if (!again)
+        return NULL;
+    ik_frame_texts *built = frame_texts_build(cache->clip, frame, precision);
+    if (built == NULL)
+        return NULL;
+    ik_frame_texts *evicted = NULL;
+    pthread_mutex_lock(&cache->lock);
+    if (cache->frame_count == IK_CLIP_CACHE_FRAMES) {
+        evicted = cache->frames[0];
+        memmove(cache->frames, cache->frames + 1,
+                (IK_CLIP_CACHE_FRAMES - 1) * sizeof *cache->frames);
+        cache->frame_count--;
+    }
+    cache->frames[cache->frame_count++] = built;
+    pthread_mutex_unlock(&cache->lock);
+    ik_frame_texts_release(evicted);
+    return built;
 }
 
 /* Whether an idle plan is the one `goal` would build. */

@@ -137,6 +137,24 @@ void ik_clip_cache_free(ik_clip_cache *cache);
 int ik_plan_take(ik_clip_cache *cache, const ik_goal *goal, ik_plan **plan_out,
                  bvhd_error *err);
 
+/* The texts of recent frames' starting poses (api/encode.h's
+ * api_pose_texts), for writing results from those frames: a reference
+ * counted, immutable set, up to IK_CLIP_CACHE_FRAMES frames per cache
+ * (least recently used out). A frame's texts are built the second time it
+ * is asked for within the recent frames, so a run of solves on ever new
+ * frames formats nothing twice. */
+enum { IK_CLIP_CACHE_FRAMES = 4 };
+typedef struct ik_frame_texts ik_frame_texts;
+struct api_pose_texts;
+
+/* A new reference to the texts of frame `frame` at `precision` (jsonw's),
+ * or NULL: not built yet (first ask), out of memory, or no such frame. */
+ik_frame_texts *ik_clip_cache_frame_texts(ik_clip_cache *cache, int frame, int precision);
+/* The texts (NULL for NULL). */
+const struct api_pose_texts *ik_frame_texts_get(const ik_frame_texts *texts);
+/* Let go of a reference (NULL is a no-op). */
+void ik_frame_texts_release(ik_frame_texts *texts);
+
 /* Pool counters (for tests): plans built and plans reused. */
 typedef struct {
     unsigned long built;

@@ -233,6 +233,31 @@ void jsonw_reals(jsonw *w, const double *values, size_t count)
     jsonw_array_end(w);
 }
 
+void jsonw_reals_known(jsonw *w, const double *values, size_t count, const double *known,
+                       const char *known_text, const unsigned *known_ends, unsigned ends_base)
+{
+    jsonw_array_begin(w);
+    if (count && memcmp(values, known, count * sizeof *values) == 0) {
+        /* all known: one run of texts, commas included */
+        put(w, known_text, known_ends[count - 1] - ends_base);
+    } else {
+        unsigned from = 0;
+        for (size_t i = 0; i < count; i++) {
+            unsigned end = known_ends[i] - ends_base;
+            if (i)
+                put_char(w, ',');
+            if (memcmp(&values[i], &known[i], sizeof *values) == 0)
+                put(w, known_text + from, end - from);
+            else
+                put_real(w, values[i]);
+            from = end + 1;
+        }
+    }
+    if (count)
+        w->has_items |= 1ULL << (w->depth & 63);
+    jsonw_array_end(w);
+}
+
 void jsonw_int(jsonw *w, long long value)
 {
     value_start(w);

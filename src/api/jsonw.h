@@ -56,6 +56,14 @@ void jsonw_bool(jsonw *w, bool value);
 void jsonw_null(jsonw *w);
 /* `count` reals as one array [a,b,...]. */
 void jsonw_reals(jsonw *w, const double *values, size_t count);
+/* `count` reals as one array, like jsonw_reals, but where values[i] is bit
+ * for bit known[i] its text is copied from `known_text` instead of
+ * formatted: known_text holds the texts of known[0 .. count) at this
+ * writer's precision, separated by one ',' each, and known_ends[i] -
+ * ends_base is the offset just past the text of known[i]. */
+void jsonw_reals_known(jsonw *w, const double *values, size_t count, const double *known,
+                       const char *known_text, const unsigned *known_ends, unsigned ends_base);
+
 /* An already encoded JSON value of `length` bytes, written as one value. */
 void jsonw_raw(jsonw *w, const char *text, size_t length);
 

@@ -684,7 +684,13 @@ void h_ik(const handler_context *ctx, const http_request *request, http_response
          * bytes json_dumps of ik_run's object with "clip" appended gave) */
         jsonw w;
         jsonw_init_growing(&w, 1024 + (size_t)clip->joint_count * 160, 12);
-        api_ik_result_write(&w, &solution, e->id);
+        /* most numbers are the starting frame's: their texts come from the
+         * entry's IK cache when that frame was asked for recently */
+        ik_frame_texts *texts = ik.ik.source == IK_POSE_FRAME
+                                    ? ik_clip_cache_frame_texts(e->ik, ik.ik.frame, 12)
+                                    : NULL;
+        api_ik_result_write_pose(&w, &solution, e->id, ik_frame_texts_get(texts));
+        ik_frame_texts_release(texts);
         ik_solution_fini(&solution);
         size_t length = 0;
         char *text = jsonw_take(&w, &length);

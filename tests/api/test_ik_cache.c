@@ -7,6 +7,10 @@
  *   - a replaced clip never solves with the old entry's map or plans: the
  *     new entry has its own cache, and a non-humanoid clip published under
  *     the id of a humanoid one answers "limits": "none" at once;
+ *   - results written with a frame's cached pose texts are byte for byte
+ *     the plainly formatted ones; a frame's texts are built on its second
+ *     ask, kept for the IK_CLIP_CACHE_FRAMES most recent frames, and a
+ *     reference outlives eviction;
  *   - two threads solving on one cache get the single-threaded results. */
 #include <setjmp.h>
 #include <stdarg.h>
@@ -21,7 +25,9 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "api/encode.h"
 #include "api/ik_run.h"
+#include "api/jsonw.h"
 #include "server/handlers.h"
 #include "support.h"
 
@@ -239,16 +245,93 @@ static void test_replaced_clip_never_solves_with_the_old_map(void **state)
     assert_int_equal(json_array_size(channels), (size_t)leg->clip->channel_count);
     assert_int_equal(json_integer_value(json_object_get(result, "iterations")), fresh.iterations);
     ik_solution_fini(&fresh);
+    /* asked again, the frame's texts come from the new entry's cache: the
+     * same result */
+    for (int i = 0; i < 2; i++) {
+        json_t *again = post_ik(&ctx, body);
+        json_object_del(again, "elapsed_us");
+        json_object_del(result, "elapsed_us");
+        assert_true(json_equal(again, result));
+        json_decref(again);
+    }
     json_decref(result);
     ik_clip_cache_stats_get(leg->ik, &counts);
     assert_int_equal(counts.built, 1);
-    assert_int_equal(counts.reused, 0);
+    assert_int_equal(counts.reused, 2);
     /* the old entry's cache was not touched */
     ik_clip_cache_stats_get(walk->ik, &counts);
     assert_int_equal(counts.built + counts.reused, 2);
     store_entry_release(leg);
     store_entry_release(walk);
     store_free(clips);
+}
+
+/* The result text of a solution, with pose texts or without. */
+static char *result_text(const ik_solution *s, const api_pose_texts *pose, size_t *length)
+{
+    jsonw w;
+    jsonw_init_growing(&w, 256, 12);
+    api_ik_result_write_pose(&w, s, "walk", pose);
+    char *text = jsonw_take(&w, length);
+    assert_non_null(text);
+    return text;
+}
+
+static void test_pose_texts_give_the_same_bytes(void **state)
+{
+    (void)state;
+    bvh_clip *clip = walk_clip();
+    ik_clip_cache *cache;
+    assert_int_equal(ik_clip_cache_new(clip, &cache, NULL), 0);
+    int checked_with_texts = 0;
+    for (int k = 0; k < KIND_COUNT; k++)
+        for (int i = 0; i < 16; i++) {
+            ik_request request;
+            make_request(clip, k, i, &request);
+            request.frame = (i / 2) % 6; /* each frame asked twice in a row */
+            bvhd_error err = {0};
+            ik_solution s;
+            assert_int_equal(ik_run_solve_cached(cache, &request, &s, &err), 0);
+            ik_frame_texts *texts = ik_clip_cache_frame_texts(cache, request.frame, 12);
+            if (k == 0 && i % 2 == 0 && i < 8)
+                assert_null(texts); /* the first ask of a new frame builds nothing */
+            size_t plain_length, known_length;
+            char *plain = result_text(&s, NULL, &plain_length);
+            char *known = result_text(&s, ik_frame_texts_get(texts), &known_length);
+            assert_int_equal(plain_length, known_length);
+            assert_string_equal(plain, known);
+            checked_with_texts += texts != NULL;
+            /* texts of another frame, or at another precision, are not used */
+            ik_frame_texts *other = ik_clip_cache_frame_texts(cache, request.frame + 7, 12);
+            free(known);
+            known = result_text(&s, ik_frame_texts_get(other), &known_length);
+            assert_string_equal(plain, known);
+            ik_frame_texts_release(other);
+            free(known);
+            free(plain);
+            ik_frame_texts_release(texts);
+            ik_solution_fini(&s);
+        }
+    assert_true(checked_with_texts >= KIND_COUNT * 6);
+    /* a held reference outlives eviction by newer frames */
+    assert_null(ik_clip_cache_frame_texts(cache, 50, 12));
+    ik_frame_texts *held = ik_clip_cache_frame_texts(cache, 50, 12);
+    assert_non_null(held);
+    for (int f = 60; f < 60 + IK_CLIP_CACHE_FRAMES; f++) {
+        ik_frame_texts_release(ik_clip_cache_frame_texts(cache, f, 12));
+        ik_frame_texts_release(ik_clip_cache_frame_texts(cache, f, 12));
+    }
+    const api_pose_texts *pose = ik_frame_texts_get(held);
+    assert_int_equal(pose->count, clip->joint_count * 11 + 3 + clip->channel_count);
+    assert_int_equal(pose->text[pose->ends[0]], ',');
+    ik_frame_texts_release(held);
+    /* frame 50 was evicted: asked again, it is built on the second ask */
+    assert_null(ik_clip_cache_frame_texts(cache, 50, 12));
+    /* no such frame */
+    assert_null(ik_clip_cache_frame_texts(cache, clip->frame_count, 12));
+    assert_null(ik_clip_cache_frame_texts(cache, -1, 12));
+    ik_clip_cache_free(cache);
+    bvh_clip_free(clip);
 }
 
 typedef struct {
@@ -306,6 +389,7 @@ int main(void)
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_cached_solves_are_fresh_solves),
         cmocka_unit_test(test_replaced_clip_never_solves_with_the_old_map),
+        cmocka_unit_test(test_pose_texts_give_the_same_bytes),
         cmocka_unit_test(test_two_threads_on_one_cache),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
