@@ -1,7 +1,6 @@
 /* jsonw.c - the streaming JSON writer (see jsonw.h). */
 #include "api/jsonw.h"
 
-#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -261,9 +260,17 @@ void jsonw_reals_known(jsonw *w, const double *values, size_t count, const doubl
 void jsonw_int(jsonw *w, long long value)
 {
     value_start(w);
-    char text[24];
-    int n = snprintf(text, sizeof text, "%lld", value);
-    put(w, text, (size_t)n);
+    char text[24];                 /* digits written backwards from the end */
+    char *p = text + sizeof text;
+    unsigned long long magnitude = value < 0 ? 0ULL - (unsigned long long)value
+                                             : (unsigned long long)value;
+    do {
+        *--p = (char)('0' + magnitude % 10);
+        magnitude /= 10;
+    } while (magnitude);
+    if (value < 0)
+        *--p = '-';
+    put(w, p, (size_t)(text + sizeof text - p));
 }
 
 void jsonw_bool(jsonw *w, bool value)

@@ -119,11 +119,12 @@ static api_code read_string(json_t *object, const char *base, const char *key, b
     json_t *v = json_object_get(object, key);
     if (v == NULL && !required)
         return API_OK;
-    char path[PATH_MAX_TEXT];
-    path_key(path, base, key);
     if (!json_is_string(v) || json_string_length(v) >= size ||
-        strlen(json_string_value(v)) != json_string_length(v))
+        strlen(json_string_value(v)) != json_string_length(v)) {
+        char path[PATH_MAX_TEXT];
+        path_key(path, base, key);
         return bad(err, path, what);
+    }
     memcpy(out, json_string_value(v), json_string_length(v) + 1);
     return API_OK;
 }
@@ -137,15 +138,17 @@ static api_code read_point(json_t *object, const char *base, const char *key, bo
         *present = v != NULL;
     if (v == NULL && !required)
         return API_OK;
-    char path[PATH_MAX_TEXT];
-    path_key(path, base, key);
-    if (!json_is_array(v) || json_array_size(v) != 3)
-        return bad(err, path, "must be [x, y, z] of finite numbers");
-    for (size_t i = 0; i < 3; i++) {
+    bool fits = json_is_array(v) && json_array_size(v) == 3;
+    for (size_t i = 0; fits && i < 3; i++) {
         json_t *c = json_array_get(v, i);
-        if (!json_is_number(c) || !isfinite(json_number_value(c)))
-            return bad(err, path, "must be [x, y, z] of finite numbers");
-        point[i] = json_number_value(c);
+        fits = json_is_number(c) && isfinite(json_number_value(c));
+        if (fits)
+            point[i] = json_number_value(c);
+    }
+    if (!fits) { /* the path is written only for the error */
+        char path[PATH_MAX_TEXT];
+        path_key(path, base, key);
+        return bad(err, path, "must be [x, y, z] of finite numbers");
     }
     return API_OK;
 }
@@ -279,10 +282,10 @@ static api_code read_goal(json_t *object, ik_goal *goal, api_error *err)
         goal->options.solver = (ik_solver)id;
     }
     long long iterations = 0;
-    char what[64];
-    snprintf(what, sizeof what, "must be an integer from 1 to %d", IK_MAX_ITERATIONS);
-    rc = read_integer(object, "$", "iterations", 1, IK_MAX_ITERATIONS, what, &iterations, NULL,
-                      err);
+    /* a constant, not an snprintf per request */
+    _Static_assert(IK_MAX_ITERATIONS == 10000, "the message below names IK_MAX_ITERATIONS");
+    rc = read_integer(object, "$", "iterations", 1, IK_MAX_ITERATIONS,
+                      "must be an integer from 1 to 10000", &iterations, NULL, err);
     goal->options.max_iterations = (int)iterations;
     if (!rc)
         rc = read_number(object, "$", "tolerance", 1e-300, 1e300,
