@@ -416,18 +416,357 @@ void api_ik_http_request_fini(ik_http_request *request)
     request->ik.channels = NULL;
 }
 
-int api_decode_ik(const char *body, size_t length, ik_http_request *out, api_error *err)
+/* All zero but the goal's limits table (see goal_clear). */
+static void ik_http_request_clear(ik_http_request *out)
 {
-    static const char *const known[] = {"clip", "frame", "t", "loop", "rest", "channels",
-                                        IK_GOAL_FIELDS, NULL};
-    /* all zero but the goal's limits table (see goal_clear) */
     memset(out->clip, 0, sizeof out->clip);
-    ik_goal *goal = &out->ik.goal;
-    goal_clear(goal);
+    goal_clear(&out->ik.goal);
     memset((char *)&out->ik + offsetof(ik_request, source), 0,
            sizeof out->ik - offsetof(ik_request, source));
     out->channels = NULL;
     out->channel_count = 0;
+}
+
+/* ---- the fast path: the common body, without building a jansson tree ----
+ *
+ * A flat object whose values are strings of printable ASCII without
+ * escapes, JSON numbers, true, false, null, or arrays of at most three
+ * numbers, each key once and known, and every field as api_decode_ik
+ * accepts it, is decoded here straight into the request; anything else
+ * (nested values, escapes, a duplicate or unknown key, channels or limit
+ * arrays, any value the slow path would refuse) returns false and goes
+ * the jansson way, which also writes every error. Numbers are read as
+ * jansson reads them: an integer (no fraction, no exponent, at most 18
+ * digits) is a json integer whose double is (double)value; a real is the
+ * correctly rounded double (number_parse, strtod's bits). */
+
+enum { FAST_MAX_FIELDS = 16 };
+
+typedef enum { FAST_STRING, FAST_INTEGER, FAST_REAL, FAST_TRUE, FAST_FALSE, FAST_NULL,
+               FAST_ARRAY } fast_kind;
+
+typedef struct {
+    const char *key;
+    size_t key_length;
+    fast_kind kind;
+    const char *text;          /* FAST_STRING: not terminated */
+    size_t text_length;
+    long long integer;         /* FAST_INTEGER */
+    double number;             /* FAST_INTEGER, FAST_REAL: json_number_value */
+    int count;                 /* FAST_ARRAY: numbers in `items` */
+    double items[3];
+} fast_field;
+
+static const char *fast_space(const char *p, const char *end)
+{
+    while (p < end && (*p == ' ' || *p == '\t' || *p == '\n' || *p == '\r'))
+        p++;
+    return p;
+}
+
+/* A string of printable ASCII, no escapes: past its closing quote, or NULL. */
+static const char *fast_string(const char *p, const char *end, const char **text,
+                               size_t *length)
+{
+    if (p >= end || *p != '"')
+        return NULL;
+    const char *start = ++p;
+    while (p < end && *p != '"') {
+        if (*p < 0x20 || *p > 0x7e || *p == '\\')
+            return NULL;
+        p++;
+    }
+    if (p >= end)
+        return NULL;
+    *text = start;
+    *length = (size_t)(p - start);
+    return p + 1;
+}
+
+/* A JSON number: past it, or NULL. *is_integer as jansson types it. */
+static const char *fast_number(const char *p, const char *end, bool *is_integer,
+                               long long *integer, double *number)
+{
+    const char *start = p;
+    bool negative = p < end && *p == '-';
+    if (negative)
+        p++;
+    const char *digits = p;
+    if (p < end && *p == '0')
+        p++;
+    else if (p < end && *p >= '1' && *p <= '9')
+        while (p < end && *p >= '0' && *p <= '9')
+            p++;
+    else
+        return NULL;
+    const char *integer_end = p;
+    bool fraction = p < end && *p == '.';
+    if (fraction) {
+        const char *first = ++p;
+        while (p < end && *p >= '0' && *p <= '9')
+            p++;
+        if (p == first)
+            return NULL;
+    }
+    bool exponent = p < end && (*p == 'e' || *p == 'E');
+    if (exponent) {
+        p++;
+        if (p < end && (*p == '+' || *p == '-'))
+            p++;
+        const char *first = p;
+        while (p < end && *p >= '0' && *p <= '9')
+            p++;
+        if (p == first)
+            return NULL;
+    }
+    if (p - start > 40)
+        return NULL; /* long tokens: the slow path */
+    *is_integer = !fraction && !exponent;
+    if (*is_integer) {
+        long long magnitude;
+        if (integer_end - digits > 18 || number_parse_count(digits, integer_end, &magnitude) !=
+                                             integer_end)
+            return NULL;
+        *integer = negative ? -magnitude : magnitude;
+        *number = (double)*integer;
+        return p;
+    }
+    double value;
+    if (number_parse(start, p, &value) != p || !isfinite(value))
+        return NULL; /* overflow: jansson's error */
+    *number = value;
+    return p;
+}
+
+/* One value into *f: past it, or NULL. */
+static const char *fast_value(const char *p, const char *end, fast_field *f)
+{
+    if (p >= end)
+        return NULL;
+    switch (*p) {
+    case '"':
+        f->kind = FAST_STRING;
+        return fast_string(p, end, &f->text, &f->text_length);
+    case 't':
+        f->kind = FAST_TRUE;
+        return end - p >= 4 && memcmp(p, "true", 4) == 0 ? p + 4 : NULL;
+    case 'f':
+        f->kind = FAST_FALSE;
+        return end - p >= 5 && memcmp(p, "false", 5) == 0 ? p + 5 : NULL;
+    case 'n':
+        f->kind = FAST_NULL;
+        return end - p >= 4 && memcmp(p, "null", 4) == 0 ? p + 4 : NULL;
+    case '[':
+        f->kind = FAST_ARRAY;
+        f->count = 0;
+        p = fast_space(p + 1, end);
+        if (p < end && *p == ']')
+            return p + 1;
+        for (;;) {
+            bool is_integer;
+            long long integer;
+            if (f->count == 3 ||
+                (p = fast_number(p, end, &is_integer, &integer, &f->items[f->count])) == NULL)
+                return NULL;
+            f->count++;
+            p = fast_space(p, end);
+            if (p < end && *p == ']')
+                return p + 1;
+            if (p >= end || *p != ',')
+                return NULL;
+            p = fast_space(p + 1, end);
+        }
+    default: {
+        bool is_integer;
+        p = fast_number(p, end, &is_integer, &f->integer, &f->number);
+        f->kind = is_integer ? FAST_INTEGER : FAST_REAL;
+        return p;
+    }
+    }
+}
+
+static const fast_field *fast_get(const fast_field *fields, int count, const char *key)
+{
+    size_t n = strlen(key);
+    for (int i = 0; i < count; i++)
+        if (fields[i].key_length == n && memcmp(fields[i].key, key, n) == 0)
+            return &fields[i];
+    return NULL;
+}
+
+/* A string field into out (size bytes with the NUL); false when it does
+ * not fit or is not a string. */
+static bool fast_copy(const fast_field *f, char *out, size_t size)
+{
+    if (f->kind != FAST_STRING || f->text_length >= size)
+        return false;
+    memcpy(out, f->text, f->text_length);
+    out[f->text_length] = '\0';
+    return true;
+}
+
+static bool fast_is_number(const fast_field *f)
+{
+    return f->kind == FAST_INTEGER || f->kind == FAST_REAL;
+}
+
+static bool fast_decode_ik(const char *body, size_t length, ik_http_request *out)
+{
+    static const char *const known[] = {"clip", "frame", "t", "loop", "rest", "channels",
+                                        IK_GOAL_FIELDS, NULL};
+    if (body == NULL)
+        return false;
+    const char *p = body, *end = body + length;
+    fast_field fields[FAST_MAX_FIELDS];
+    int count = 0;
+    p = fast_space(p, end);
+    if (p >= end || *p != '{')
+        return false;
+    p = fast_space(p + 1, end);
+    if (p < end && *p == '}') {
+        p++;
+    } else {
+        for (;;) {
+            if (count == FAST_MAX_FIELDS)
+                return false;
+            fast_field *f = &fields[count];
+            p = fast_string(p, end, &f->key, &f->key_length);
+            if (p == NULL)
+                return false;
+            bool is_known = false;
+            for (int k = 0; known[k] && !is_known; k++)
+                is_known = strlen(known[k]) == f->key_length &&
+                           memcmp(known[k], f->key, f->key_length) == 0;
+            if (!is_known)
+                return false;
+            for (int i = 0; i < count; i++)
+                if (fields[i].key_length == f->key_length &&
+                    memcmp(fields[i].key, f->key, f->key_length) == 0)
+                    return false; /* a duplicate */
+            p = fast_space(p, end);
+            if (p >= end || *p != ':')
+                return false;
+            p = fast_value(fast_space(p + 1, end), end, f);
+            if (p == NULL)
+                return false;
+            count++;
+            p = fast_space(p, end);
+            if (p < end && *p == '}') {
+                p++;
+                break;
+            }
+            if (p >= end || *p != ',')
+                return false;
+            p = fast_space(p + 1, end);
+        }
+    }
+    if (fast_space(p, end) != end)
+        return false;
+
+    /* the fields, as api_decode_ik and read_goal take them */
+    const fast_field *f = fast_get(fields, count, "clip");
+    if (f == NULL || !fast_copy(f, out->clip, sizeof out->clip))
+        return false;
+    const fast_field *frame = fast_get(fields, count, "frame"), *t = fast_get(fields, count, "t"),
+                     *rest = fast_get(fields, count, "rest"),
+                     *loop = fast_get(fields, count, "loop");
+    if (fast_get(fields, count, "channels") || (frame != NULL) + (t != NULL) + (rest != NULL) > 1 ||
+        (loop && t == NULL))
+        return false;
+    ik_request *ik = &out->ik;
+    ik_goal *goal = &ik->goal;
+    if ((f = fast_get(fields, count, "start")) == NULL ||
+        !fast_copy(f, goal->start, sizeof goal->start))
+        return false;
+    if ((f = fast_get(fields, count, "end")) == NULL || !fast_copy(f, goal->end, sizeof goal->end))
+        return false;
+    if ((f = fast_get(fields, count, "target")) == NULL || f->kind != FAST_ARRAY || f->count != 3)
+        return false;
+    memcpy(goal->target, f->items, sizeof goal->target);
+    char name[16];
+    if ((f = fast_get(fields, count, "space")) != NULL) {
+        if (!fast_copy(f, name, sizeof name))
+            return false;
+        if (strcmp(name, "world") == 0)
+            goal->space = IK_SPACE_WORLD;
+        else if (strcmp(name, "root") == 0)
+            goal->space = IK_SPACE_ROOT;
+        else
+            return false;
+    }
+    if ((f = fast_get(fields, count, "solver")) != NULL) {
+        int id = fast_copy(f, name, sizeof name) ? ik_solver_parse(name) : -1;
+        if (id < 0)
+            return false;
+        goal->options.solver = (ik_solver)id;
+    }
+    if ((f = fast_get(fields, count, "iterations")) != NULL) {
+        if (f->kind != FAST_INTEGER || f->integer < 1 || f->integer > IK_MAX_ITERATIONS)
+            return false;
+        goal->options.max_iterations = (int)f->integer;
+    }
+    if ((f = fast_get(fields, count, "tolerance")) != NULL) {
+        if (!fast_is_number(f) || !(f->number >= 1e-300 && f->number <= 1e300))
+            return false;
+        goal->options.tolerance = f->number;
+    }
+    if ((f = fast_get(fields, count, "damping")) != NULL) {
+        if (!fast_is_number(f) || !(f->number >= 1e-300 && f->number <= 1e300))
+            return false;
+        goal->options.damping = f->number;
+    }
+    if ((f = fast_get(fields, count, "pole")) != NULL) {
+        if (f->kind != FAST_ARRAY || f->count != 3)
+            return false;
+        memcpy(goal->options.pole, f->items, sizeof goal->options.pole);
+        goal->options.has_pole = true;
+    }
+    goal->limits_mode = IK_LIMITS_HUMAN;
+    if ((f = fast_get(fields, count, "limits")) != NULL) {
+        int mode = fast_copy(f, name, sizeof name) ? ik_limits_mode_parse(name) : -1;
+        if (mode < 0)
+            return false;
+        goal->limits_mode = (ik_limits_mode)mode;
+    }
+    if (frame) {
+        if (frame->kind != FAST_INTEGER || frame->integer < 0 || frame->integer > INT_MAX)
+            return false;
+        ik->source = IK_POSE_FRAME;
+        ik->frame = (int)frame->integer;
+    } else if (t) {
+        if (!fast_is_number(t) || !(t->number >= -1e300 && t->number <= 1e300))
+            return false;
+        ik->time_s = t->number;
+        if (loop) {
+            if (loop->kind != FAST_TRUE && loop->kind != FAST_FALSE)
+                return false;
+            ik->loop = loop->kind == FAST_TRUE;
+        }
+        ik->source = IK_POSE_TIME;
+    } else if (rest) {
+        if (rest->kind != FAST_TRUE)
+            return false;
+        ik->source = IK_POSE_REST;
+    } else {
+        ik->source = IK_POSE_FRAME; /* frame 0, or the rest pose of a clip without frames */
+        ik->frame = -1;
+    }
+    return true;
+}
+
+int api_decode_ik(const char *body, size_t length, ik_http_request *out, api_error *err)
+{
+    ik_http_request_clear(out);
+    if (fast_decode_ik(body, length, out))
+        return API_OK;
+    return api_decode_ik_jansson(body, length, out, err);
+}
+
+int api_decode_ik_jansson(const char *body, size_t length, ik_http_request *out, api_error *err)
+{
+    static const char *const known[] = {"clip", "frame", "t", "loop", "rest", "channels",
+                                        IK_GOAL_FIELDS, NULL};
+    ik_http_request_clear(out);
     json_t *object = load_object(body, length, known, err);
     if (object == NULL)
         return err ? err->code : API_E_BAD_JSON;
