@@ -1,6 +1,7 @@
 /* encode.c - JSON objects of clips, frames and errors. */
 #include "api/encode.h"
 
+#include <stdbool.h>
 #include <stdint.h>
 #include <stdlib.h>
 #include <string.h>
@@ -106,15 +107,19 @@ api_pose_texts *api_pose_texts_new(const bvh_clip *clip, const double *local_rot
 {
     size_t joints = (size_t)clip->joint_count;
     size_t count = joints * 11 + 3 + (size_t)clip->channel_count;
-    size_t text_room = count * DTOA_BUFFER_SIZE;
-    char *block = malloc(sizeof(api_pose_texts) + count * (sizeof(double) + sizeof(unsigned)) +
-                         text_room);
+    size_t vectors = joints * 3 + 1;
+    /* one block: the struct, values, ends, vector ends, then the texts */
+    size_t head = sizeof(api_pose_texts) + count * (sizeof(double) + sizeof(unsigned)) +
+                  vectors * sizeof(unsigned);
+    char *block = malloc(head + count * (DTOA_BUFFER_SIZE + 1) + vectors * 3 +
+                         count * DTOA_BUFFER_SIZE);
     if (block == NULL)
         return NULL;
     api_pose_texts *pose = (api_pose_texts *)block;
     double *values = (double *)(block + sizeof *pose);
     unsigned *ends = (unsigned *)(values + count);
-    char *text = (char *)(ends + count);
+    unsigned *vector_ends = ends + count;
+    char *text = block + head;
     fk_pose(clip, local_rotations, local_translations, values, values + joints * 3);
     memcpy(values + joints * 7, local_rotations, joints * 4 * sizeof(double));
     memcpy(values + joints * 11, local_translations, 3 * sizeof(double));
@@ -125,18 +130,35 @@ api_pose_texts *api_pose_texts_new(const bvh_clip *clip, const double *local_rot
         ends[i] = (unsigned)at;
         text[at++] = ',';
     }
+    /* the vectors: 3-, 4-, 4-wide per joint, then the root's 3 */
+    char *vector_text = text + at;
+    size_t vat = 0, value = 0;
+    for (size_t v = 0; v < vectors; v++) {
+        size_t width = v < joints || v == vectors - 1 ? 3 : 4;
+        unsigned from = value ? ends[value - 1] + 1 : 0;
+        unsigned to = ends[value + width - 1];
+        vector_text[vat++] = '[';
+        memcpy(vector_text + vat, text + from, to - from);
+        vat += to - from;
+        vector_text[vat++] = ']';
+        vector_ends[v] = (unsigned)vat;
+        vector_text[vat++] = ',';
+        value += width;
+    }
     *pose = (api_pose_texts){.count = (int)count, .precision = precision, .values = values,
-                             .ends = ends, .text = text};
-    /* the texts take far less than their room: give the rest back */
-    size_t used = (size_t)(text - block) + at;
-    char *shrunk = realloc(block, used ? used : 1);
-    if (shrunk == block || shrunk == NULL)
+                             .ends = ends, .text = text, .vector_ends = vector_ends,
+                             .vector_text = vector_text};
+    /* the texts take far less than their room: give the rest back (in
+     * place or moved: the pointers are rebased) */
+    char *shrunk = realloc(block, head + at + vat);
+    if (shrunk == NULL || shrunk == block)
         return pose;
-    /* moved: rebase the pointers */
     pose = (api_pose_texts *)shrunk;
     pose->values = (const double *)(shrunk + sizeof *pose);
     pose->ends = (const unsigned *)(pose->values + count);
-    pose->text = (const char *)(pose->ends + count);
+    pose->vector_ends = pose->ends + count;
+    pose->text = shrunk + head;
+    pose->vector_text = pose->text + at;
     return pose;
 }
 
@@ -154,14 +176,44 @@ static void reals_from(jsonw *w, const double *values, size_t count, const api_p
                       pose->ends + first, start);
 }
 
-/* `count` w-vectors [[...],...] (see reals_from). */
+/* Whether the `count` doubles are the same bits. */
+static bool same_bits(const double *a, const double *b, size_t count)
+{
+    for (size_t i = 0; i < count; i++) {
+        uint64_t x, y;
+        memcpy(&x, &a[i], sizeof x);
+        memcpy(&y, &b[i], sizeof y);
+        if (x != y)
+            return false;
+    }
+    return true;
+}
+
+/* `count` width-vectors [[...],...] whose values start at index `first` of
+ * the pose and whose vectors at vector `vector_first`: each run of vectors
+ * that are all the pose's is one copy of their texts; the others are
+ * written number by number (reals_from). */
 static void vectors_from(jsonw *w, const double *values, int count, int width,
-                         const api_pose_texts *pose, size_t first)
+                         const api_pose_texts *pose, size_t first, size_t vector_first)
 {
     jsonw_array_begin(w);
-    for (int j = 0; j < count; j++)
-        reals_from(w, values + (size_t)width * j, (size_t)width, pose,
-                   first + (size_t)width * (size_t)j);
+    size_t wide = (size_t)width;
+    for (int j = 0; j < count;) {
+        int k = j;
+        while (pose && k < count &&
+               same_bits(values + wide * (size_t)k, pose->values + first + wide * (size_t)k, wide))
+            k++;
+        if (k > j) {
+            size_t v = vector_first + (size_t)j;
+            unsigned from = v ? pose->vector_ends[v - 1] + 1 : 0;
+            unsigned to = pose->vector_ends[vector_first + (size_t)k - 1];
+            jsonw_raw(w, pose->vector_text + from, to - from);
+            j = k;
+        } else {
+            reals_from(w, values + wide * (size_t)j, wide, pose, first + wide * (size_t)j);
+            j++;
+        }
+    }
     jsonw_array_end(w);
 }
 
@@ -205,12 +257,12 @@ void api_ik_result_write_pose(jsonw *w, const ik_solution *s, const char *clip_i
     jsonw_key(w, "time");
     jsonw_real(w, s->time_s);
     jsonw_key(w, "positions");
-    vectors_from(w, s->positions, clip->joint_count, 3, pose, 0);
+    vectors_from(w, s->positions, clip->joint_count, 3, pose, 0, 0);
     jsonw_key(w, "orientations");
-    vectors_from(w, s->orientations, clip->joint_count, 4, pose, joints * 3);
+    vectors_from(w, s->orientations, clip->joint_count, 4, pose, joints * 3, joints);
     jsonw_object_end(w);
     jsonw_key(w, "rotations");
-    vectors_from(w, s->rotations, clip->joint_count, 4, pose, joints * 7);
+    vectors_from(w, s->rotations, clip->joint_count, 4, pose, joints * 7, joints * 2);
     jsonw_key(w, "root_position");
     reals_from(w, s->root_position, 3, pose, joints * 11);
     jsonw_key(w, "channels");

@@ -65,6 +65,11 @@ typedef struct api_pose_texts {
     const double *values;     /* count */
     const unsigned *ends;     /* text of value i: text[i ? ends[i-1] + 1 : 0, ends[i]) */
     const char *text;         /* the texts, one ',' between two (jsonw_reals_known's) */
+    /* the same texts as vectors: positions, orientations, rotations (joint_count
+     * each), root_position; vector v is vector_text[v ? vector_ends[v-1] + 1 : 0,
+     * vector_ends[v]), "[a,b,c]", one ',' between two */
+    const unsigned *vector_ends;
+    const char *vector_text;
 } api_pose_texts;
 
 /* The pose texts of the local pose (rotations, translations) of `clip` at
