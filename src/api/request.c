@@ -563,7 +563,7 @@ static const char *fast_value(const char *p, const char *end, fast_field *f)
         if (p < end && *p == ']')
             return p + 1;
         for (;;) {
-            bool is_integer;
+            bool is_integer = false;
             long long integer;
             if (f->count == 3 ||
                 (p = fast_number(p, end, &is_integer, &integer, &f->items[f->count])) == NULL)
@@ -577,9 +577,10 @@ static const char *fast_value(const char *p, const char *end, fast_field *f)
             p = fast_space(p + 1, end);
         }
     default: {
-        bool is_integer;
+        bool is_integer = false;
         p = fast_number(p, end, &is_integer, &f->integer, &f->number);
-        f->kind = is_integer ? FAST_INTEGER : FAST_REAL;
+        if (p)
+            f->kind = is_integer ? FAST_INTEGER : FAST_REAL;
         return p;
     }
     }
