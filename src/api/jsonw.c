@@ -1,7 +1,6 @@
 /* jsonw.c - the streaming JSON writer (see jsonw.h). */
 #include "api/jsonw.h"
 
-#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -233,12 +232,45 @@ void jsonw_reals(jsonw *w, const double *values, size_t count)
     jsonw_array_end(w);
 }
 
+void jsonw_reals_known(jsonw *w, const double *values, size_t count, const double *known,
+                       const char *known_text, const unsigned *known_ends, unsigned ends_base)
+{
+    jsonw_array_begin(w);
+    if (count && memcmp(values, known, count * sizeof *values) == 0) {
+        /* all known: one run of texts, commas included */
+        put(w, known_text, known_ends[count - 1] - ends_base);
+    } else {
+        unsigned from = 0;
+        for (size_t i = 0; i < count; i++) {
+            unsigned end = known_ends[i] - ends_base;
+            if (i)
+                put_char(w, ',');
+            if (memcmp(&values[i], &known[i], sizeof *values) == 0)
+                put(w, known_text + from, end - from);
+            else
+                put_real(w, values[i]);
+            from = end + 1;
+        }
+    }
+    if (count)
+        w->has_items |= 1ULL << (w->depth & 63);
+    jsonw_array_end(w);
+}
+
 void jsonw_int(jsonw *w, long long value)
 {
     value_start(w);
-    char text[24];
-    int n = snprintf(text, sizeof text, "%lld", value);
-    put(w, text, (size_t)n);
+    char text[24];                 /* digits written backwards from the end */
+    char *p = text + sizeof text;
+    unsigned long long magnitude = value < 0 ? 0ULL - (unsigned long long)value
+                                             : (unsigned long long)value;
+    do {
+        *--p = (char)('0' + magnitude % 10);
+        magnitude /= 10;
+    } while (magnitude);
+    if (value < 0)
+        *--p = '-';
+    put(w, p, (size_t)(text + sizeof text - p));
 }
 
 void jsonw_bool(jsonw *w, bool value)
