@@ -563,7 +563,7 @@ static const char *fast_value(const char *p, const char *end, fast_field *f)
         if (p < end && *p == ']')
             return p + 1;
         for (;;) {
-            bool is_integer = false;
+            bool is_integer;
             long long integer;
             if (f->count == 3 ||
                 (p = fast_number(p, end, &is_integer, &integer, &f->items[f->count])) == NULL)
@@ -577,10 +577,9 @@ static const char *fast_value(const char *p, const char *end, fast_field *f)
             p = fast_space(p + 1, end);
         }
     default: {
-        bool is_integer = false;
+        bool is_integer;
         p = fast_number(p, end, &is_integer, &f->integer, &f->number);
-        if (p)
-            f->kind = is_integer ? FAST_INTEGER : FAST_REAL;
+        f->kind = is_integer ? FAST_INTEGER : FAST_REAL;
         return p;
     }
     }
