@@ -71,14 +71,6 @@ typedef struct {
 /* Decode a POST /ik body. On success the caller owns out->channels: free
  * it with api_ik_http_request_fini(). */
 int api_decode_ik(const char *body, size_t length, ik_http_request *out, api_error *err);
-
-/* The same decoder through jansson alone. api_decode_ik decodes the common
- * body (a flat object of plain strings, numbers and [x, y, z] arrays)
- * without building a jansson tree and leaves everything else, errors
- * included, to this one; the two give the same request for every body
- * (tests/api/test_request.c compares them). */
-int api_decode_ik_jansson(const char *body, size_t length, ik_http_request *out,
-                          api_error *err);
 void api_ik_http_request_fini(ik_http_request *request);
 
 /* ---- POST /clips/{id}/retarget ------------------------------------------------ */

@@ -7,7 +7,6 @@
 
 #include <cmocka.h>
 
-#include <stdio.h>
 #include <string.h>
 
 #include "api/request.h"
@@ -190,131 +189,6 @@ static void test_ik_body(void **state)
     }
 }
 
-/* The two decoders of POST /ik agree on the request or the error. */
-static void expect_same_ik(const char *body, size_t length)
-{
-    ik_http_request a, b;
-    api_error ea = {0}, eb = {0};
-    int ra = api_decode_ik(body, length, &a, &ea);
-    int rb = api_decode_ik_jansson(body, length, &b, &eb);
-    if (ra != rb)
-        fail_msg("'%.*s': %d (%s) vs jansson's %d (%s)", (int)length, body, ra, ea.message, rb,
-                 eb.message);
-    if (ra) {
-        assert_string_equal(ea.message, eb.message);
-        return;
-    }
-    assert_string_equal(a.clip, b.clip);
-    const ik_goal *ga = &a.ik.goal, *gb = &b.ik.goal;
-    assert_string_equal(ga->start, gb->start);
-    assert_string_equal(ga->end, gb->end);
-    assert_memory_equal(ga->target, gb->target, sizeof ga->target);
-    assert_int_equal(ga->space, gb->space);
-    assert_int_equal(ga->options.solver, gb->options.solver);
-    assert_int_equal(ga->options.max_iterations, gb->options.max_iterations);
-    assert_memory_equal(&ga->options.tolerance, &gb->options.tolerance, sizeof(double));
-    assert_memory_equal(&ga->options.damping, &gb->options.damping, sizeof(double));
-    assert_int_equal(ga->options.has_pole, gb->options.has_pole);
-    assert_memory_equal(ga->options.pole, gb->options.pole, sizeof ga->options.pole);
-    assert_int_equal(ga->limits_mode, gb->limits_mode);
-    assert_int_equal(ga->limit_count, gb->limit_count);
-    for (int i = 0; i < ga->limit_count; i++) {
-        assert_string_equal(ga->limits[i].joint, gb->limits[i].joint);
-        assert_true(ga->limits[i].max_angle_deg == gb->limits[i].max_angle_deg);
-    }
-    assert_int_equal(a.ik.source, b.ik.source);
-    assert_int_equal(a.ik.frame, b.ik.frame);
-    assert_memory_equal(&a.ik.time_s, &b.ik.time_s, sizeof(double));
-    assert_int_equal(a.ik.loop, b.ik.loop);
-    assert_int_equal(a.channel_count, b.channel_count);
-    if (a.channel_count)
-        assert_memory_equal(a.channels, b.channels, (size_t)a.channel_count * sizeof(double));
-    api_ik_http_request_fini(&a);
-    api_ik_http_request_fini(&b);
-}
-
-static void test_ik_fast_decoder_is_janssons(void **state)
-{
-    (void)state;
-    static const char *const bodies[] = {
-        "{\"clip\":\"walk\",\"frame\":0,\"start\":\"LeftUpLeg\",\"end\":\"LeftToeBase_end\","
-        "\"target\":[6.594850,22.525575,36.472777]}",
-        " {\n\t\"clip\" : \"walk\" ,\r\n \"start\":\"A\",\"end\":\"B\",\"target\":[ 1 , -2 , 3e2 ] } \n",
-        "{\"clip\":\"w\",\"t\":0.35,\"loop\":true,\"start\":\"A\",\"end\":\"B\",\"target\":[0,0,0]}",
-        "{\"clip\":\"w\",\"t\":-1,\"loop\":false,\"start\":\"A\",\"end\":\"B\",\"target\":[0,0,0]}",
-        "{\"clip\":\"w\",\"rest\":true,\"start\":\"A\",\"end\":\"B\",\"target\":[-0,-0.0,0.0]}",
-        "{\"clip\":\"w\",\"rest\":false,\"start\":\"A\",\"end\":\"B\",\"target\":[1,2,3]}",
-        "{\"clip\":\"w\",\"loop\":true,\"start\":\"A\",\"end\":\"B\",\"target\":[1,2,3]}",
-        "{\"clip\":\"w\",\"frame\":1,\"t\":2,\"start\":\"A\",\"end\":\"B\",\"target\":[1,2,3]}",
-        "{\"clip\":\"w\",\"frame\":1.0,\"start\":\"A\",\"end\":\"B\",\"target\":[1,2,3]}",
-        "{\"clip\":\"w\",\"frame\":-1,\"start\":\"A\",\"end\":\"B\",\"target\":[1,2,3]}",
-        "{\"clip\":\"w\",\"frame\":2147483648,\"start\":\"A\",\"end\":\"B\",\"target\":[1,2,3]}",
-        "{\"clip\":\"w\",\"frame\":2147483647,\"start\":\"A\",\"end\":\"B\",\"target\":[1,2,3]}",
-        "{\"clip\":\"w\",\"start\":\"A\",\"end\":\"B\",\"target\":[1,2,3],\"solver\":\"two_bone\","
-        "\"pole\":[0.1,2E-3,-4.5e+1],\"iterations\":10000,\"tolerance\":1e-300,\"damping\":0.5,"
-        "\"space\":\"root\",\"limits\":\"none\"}",
-        "{\"clip\":\"w\",\"start\":\"A\",\"end\":\"B\",\"target\":[1,2,3],\"solver\":\"fabrik\","
-        "\"limits\":\"human\",\"space\":\"world\"}",
-        "{\"clip\":\"w\",\"start\":\"A\",\"end\":\"B\",\"target\":[1,2,3],\"solver\":\"magic\"}",
-        "{\"clip\":\"w\",\"start\":\"A\",\"end\":\"B\",\"target\":[1,2,3],\"iterations\":0}",
-        "{\"clip\":\"w\",\"start\":\"A\",\"end\":\"B\",\"target\":[1,2,3],\"iterations\":10001}",
-        "{\"clip\":\"w\",\"start\":\"A\",\"end\":\"B\",\"target\":[1,2,3],\"iterations\":5.0}",
-        "{\"clip\":\"w\",\"start\":\"A\",\"end\":\"B\",\"target\":[1,2,3],\"tolerance\":0}",
-        "{\"clip\":\"w\",\"start\":\"A\",\"end\":\"B\",\"target\":[1,2,3],\"tolerance\":1e301}",
-        "{\"clip\":\"w\",\"start\":\"A\",\"end\":\"B\",\"target\":[1,2,3],\"space\":\"local\"}",
-        "{\"clip\":\"w\",\"start\":\"A\",\"end\":\"B\",\"target\":[1,2,3],\"limits\":\"Human\"}",
-        "{\"clip\":\"w\",\"start\":\"A\",\"end\":\"B\",\"target\":[1,2,3],\"limits\":[{\"joint\":"
-        "\"C\",\"max_angle\":5}]}",
-        "{\"clip\":\"w\",\"start\":\"A\",\"end\":\"B\",\"target\":[1,2,3],\"pole\":[1,2]}",
-        "{\"clip\":\"w\",\"start\":\"A\",\"end\":\"B\",\"target\":[1,2]}",
-        "{\"clip\":\"w\",\"start\":\"A\",\"end\":\"B\",\"target\":[1,2,3,4]}",
-        "{\"clip\":\"w\",\"start\":\"A\",\"end\":\"B\",\"target\":[1,null,3]}",
-        "{\"clip\":\"w\",\"start\":\"A\",\"end\":\"B\",\"target\":[1,1e999,3]}",
-        "{\"clip\":\"w\",\"start\":\"A\",\"end\":\"B\",\"target\":[01,2,3]}",
-        "{\"clip\":\"w\",\"start\":\"A\",\"end\":\"B\",\"target\":[1.,2,3]}",
-        "{\"clip\":\"w\",\"start\":\"A\",\"end\":\"B\",\"target\":[.5,2,3]}",
-        "{\"clip\":\"w\",\"start\":\"A\",\"end\":\"B\",\"target\":[+1,2,3]}",
-        "{\"clip\":\"w\",\"start\":\"A\",\"end\":\"B\",\"target\":[123456789012345678,2,3]}",
-        "{\"clip\":\"w\",\"start\":\"A\",\"end\":\"B\",\"target\":[1234567890123456789,2,3]}",
-        "{\"clip\":\"w\",\"start\":\"A\",\"end\":\"B\",\"target\":[12345678901234567890,2,3]}",
-        "{\"clip\":\"w\",\"start\":\"A\",\"end\":\"B\",\"target\":[0.1000000000000000055511151231257827,"
-        "4.9e-324,2.2250738585072011e-308]}",
-        "{\"clip\":\"w\",\"start\":\"A\",\"end\":\"B\",\"target\":[1e-400,-1e-400,9007199254740993]}",
-        "{\"clip\":\"w\",\"start\":\"A\",\"end\":\"B\",\"target\":[1,2,3],\"frobnicate\":1}",
-        "{\"clip\":\"w\",\"clip\":\"v\",\"start\":\"A\",\"end\":\"B\",\"target\":[1,2,3]}",
-        "{\"clip\":\"w\",\"start\":\"A\\u0042\",\"end\":\"B\",\"target\":[1,2,3]}",
-        "{\"clip\":\"w\",\"start\":\"\xc3\xa9\",\"end\":\"B\",\"target\":[1,2,3]}",
-        "{\"clip\":\"w\",\"start\":7,\"end\":\"B\",\"target\":[1,2,3]}",
-        "{\"clip\":\"w\",\"end\":\"B\",\"target\":[1,2,3]}",
-        "{\"start\":\"A\",\"end\":\"B\",\"target\":[1,2,3]}",
-        "{\"clip\":\"w\",\"channels\":[1,2,3],\"start\":\"A\",\"end\":\"B\",\"target\":[1,2,3]}",
-        "{\"clip\":\"w\",\"start\":\"A\",\"end\":\"B\",\"target\":[1,2,3]} x",
-        "{\"clip\":\"w\",\"start\":\"A\",\"end\":\"B\",\"target\":[1,2,3],}",
-        "{\"clip\":\"w\" \"start\":\"A\"}",
-        "{\"clip\":",
-        "[1,2,3]",
-        "{}",
-        "",
-        "{\"clip\":\"w\",\"start\":\"A\",\"end\":\"B\",\"target\":[1,2,3],\"loop\":true,\"t\":1}",
-    };
-    for (size_t i = 0; i < sizeof bodies / sizeof bodies[0]; i++)
-        expect_same_ik(bodies[i], strlen(bodies[i]));
-    /* names at the length limits */
-    char body[600];
-    char name[200];
-    for (size_t n = 125; n <= 130; n++) {
-        memset(name, 'a', n);
-        name[n] = '\0';
-        snprintf(body, sizeof body,
-                 "{\"clip\":\"%s\",\"start\":\"%s\",\"end\":\"B\",\"target\":[1,2,3]}", name, name);
-        expect_same_ik(body, strlen(body));
-    }
-    /* every prefix of a valid body */
-    const char *full = bodies[12];
-    for (size_t n = 0; n <= strlen(full); n++)
-        expect_same_ik(full, n);
-}
-
 static void test_queries(void **state)
 {
     (void)state;
@@ -404,7 +278,6 @@ int main(void)
         cmocka_unit_test(test_messages_are_strict_with_paths),
         cmocka_unit_test(test_limits_modes_are_strict),
         cmocka_unit_test(test_ik_body),
-        cmocka_unit_test(test_ik_fast_decoder_is_janssons),
         cmocka_unit_test(test_queries),
         cmocka_unit_test(test_vmc_message),
     };
