@@ -35,10 +35,8 @@ typedef struct {
 
 static inline KTARGET VF KNAME(splat)(float value)
 {
-    VF v;
-    for (int i = 0; i < KW; i++)
-        v[i] = value;
-    return v;
+    VF zero = {0};
+    return zero + value; /* a scalar operand is broadcast to every lane */
 }
 
 /* The 8x8 transpose of rows[0..7] (8 floats each) into cols[0..7]. */
