@@ -1,6 +1,10 @@
 /* bench_core.c - speed of the kinematics core against simple baselines.
  *
- * Usage: bench_core [DIR | FILE.bvh ...]
+ * Usage: bench_core [--parse-only] [DIR | FILE.bvh ...]
+ *
+ * --parse-only measures the parse columns alone (warm, strtod, cold) and
+ * prints FK as "-": a few seconds over the corpus instead of about 40, for
+ * alternating A/B rounds of parser changes.
  *
  * For every .bvh file (a directory is scanned, files sorted by name) this
  * prints one row: parse throughput of bvh_parse (the full load, including
@@ -603,6 +607,9 @@ static const char *TABLE_HEADER =
     " FK ns/jnt  base ns/jnt   ratio    FK fps |"
     "  max |dP|    checksum\n";
 
+/* Set by --parse-only: skip the FK columns. */
+static int parse_only;
+
 /* Measure one text and print its row. */
 static clip_result bench_clip(const input_text *input)
 {
@@ -658,7 +665,7 @@ static clip_result bench_clip(const input_text *input)
     fk_job bvhd_fk = {clip, positions, orientations, NULL};
     fk_job base_fk = {clip, base_positions, NULL, globals};
     double max_difference = 0.0, max_coordinate = 0.0, checksum = 0.0;
-    if (entries > 0) {
+    if (entries > 0 && !parse_only) {
         result.measured_fk = 1;
         result.fk_ns = best_ns_per_call(run_fk_frames, &bvhd_fk);
         result.baseline_fk_ns = best_ns_per_call(run_baseline_fk, &base_fk);
@@ -693,7 +700,8 @@ static clip_result bench_clip(const input_text *input)
                format_rate(fps, clip->frame_count / (result.fk_ns * 1e-9)), max_difference,
                fk_agrees ? "ok" : "!!", checksum);
     } else {
-        printf(" %9s %12s %7s %9s | (no frames)\n", "-", "-", "-", "-");
+        printf(" %9s %12s %7s %9s | %s\n", "-", "-", "-", "-",
+               parse_only ? "(--parse-only)" : "(no frames)");
     }
     if (value_mismatches)
         printf("  note: %zu of %zu MOTION values differ between number_parse and strtod\n",
@@ -724,6 +732,10 @@ int main(int argc, char **argv)
     input_text *inputs = NULL;
     int input_count = 0;
     for (int i = 1; i < argc; i++) {
+        if (strcmp(argv[i], "--parse-only") == 0) {
+            parse_only = 1;
+            continue;
+        }
         struct stat st;
         if (stat(argv[i], &st) != 0) {
             printf("bench_core: %s not found\n", argv[i]);
