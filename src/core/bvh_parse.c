@@ -633,6 +633,16 @@ static int parse_motion_header(parser *ps, long long *declared_frames, int *fram
     return 0;
 }
 
+/* The line `at` is on, counting from `from` (on line `line`) with the
+ * rules of skip_space: LF, CRLF and a lone CR are one break each. */
+static int motion_line(const char *from, int line, const char *at, const char *end)
+{
+    for (const char *c = from; c < at; c++)
+        if (*c == '\n' || (*c == '\r' && (c + 1 >= end || c[1] != '\n')))
+            line++;
+    return line;
+}
+
 /* Bytes of decoded and derived data one frame needs. */
 static size_t bytes_per_frame(const bvh_clip *clip)
 {
@@ -689,52 +699,57 @@ static int parse_motion(parser *ps)
         return fail(ps, BVHD_E_NOMEM, frames_line, "%s", "out of memory");
     size_t count = 0;
     bool cut_value = false; /* the input ends inside a value */
+    const char *cut_at = NULL; /* where that value starts */
     size_t max_values = (limit / per_frame) * channels;
     const char *p = ps->cur.p, *end = ps->cur.end;
-    int line = ps->cur.line;
+    /* Lines are not counted per value: a message that needs one counts
+     * the line breaks from the start of the rows (motion_line). */
+    const char *rows_start = p;
+    int rows_line = ps->cur.line;
     for (;;) {
-        /* inline whitespace skip: this loop reads every byte of the MOTION.
-         * Every whitespace byte is at most ' ', and a value starts above
-         * it, so one compare ends the skip on the common path. */
-        while (p < end && (unsigned char)*p <= ' ' && is_space(*p)) {
-            if (*p == '\n' || (*p == '\r' && (p + 1 >= end || p[1] != '\n')))
-                line++;
+        /* every whitespace byte is at most ' ' and a value starts above
+         * it, so one compare ends the skip on the common path */
+        while (p < end && number_is_space_byte((unsigned char)*p))
             p++;
-        }
         if (p >= end)
             break;
         double v;
-        const char *after = number_parse(p, end, &v);
-        if (after == NULL || (after < end && ((unsigned char)*after > ' ' || !is_space(*after)))) {
-            token t = {p, 0, line};
-            while (t.text + t.length < end && !is_space(t.text[t.length]))
-                t.length++;
-            if (token_is_cut_number(&t, end)) {
-                /* "-", ".", "1e-" as the last word: a value cut short, so
-                 * its row is partial whatever the count */
-                cut_value = true;
-                p = end;
-                break;
+        const char *after = number_parse_short(p, end, &v);
+        if (after == NULL) {
+            after = number_parse(p, end, &v);
+            if (after == NULL || (after < end && !number_is_space_byte((unsigned char)*after))) {
+                token t = {p, 0, motion_line(rows_start, rows_line, p, end)};
+                while (t.text + t.length < end && !is_space(t.text[t.length]))
+                    t.length++;
+                if (token_is_cut_number(&t, end)) {
+                    /* "-", ".", "1e-" as the last word: a value cut short, so
+                     * its row is partial whatever the count */
+                    cut_value = true;
+                    cut_at = p;
+                    p = end;
+                    break;
+                }
+                free(values);
+                return fail_token(ps, &t, "motion value %s is not a number");
             }
-            free(values);
-            return fail_token(ps, &t, "motion value %s is not a number");
-        }
-        if (!isfinite(v)) {
-            token t = {p, (size_t)(after - p), line};
-            free(values);
-            return fail_token(ps, &t, "motion value %s is not finite");
+            if (!isfinite(v)) {
+                token t = {p, (size_t)(after - p), motion_line(rows_start, rows_line, p, end)};
+                free(values);
+                return fail_token(ps, &t, "motion value %s is not finite");
+            }
         }
         if (count == capacity) {
             if (count >= max_values) {
                 free(values);
-                return fail(ps, BVHD_E_LIMIT, line, "%s",
+                return fail(ps, BVHD_E_LIMIT, motion_line(rows_start, rows_line, p, end), "%s",
                             "MOTION data past the configured memory limit");
             }
             size_t grown_capacity = capacity * 2;
             double *grown = realloc(values, grown_capacity * sizeof *grown);
             if (grown == NULL) {
                 free(values);
-                return fail(ps, BVHD_E_NOMEM, line, "%s", "out of memory");
+                return fail(ps, BVHD_E_NOMEM, motion_line(rows_start, rows_line, p, end), "%s",
+                            "out of memory");
             }
             values = grown;
             capacity = grown_capacity;
@@ -743,18 +758,19 @@ static int parse_motion(parser *ps)
         p = after;
     }
     ps->cur.p = p;
-    ps->cur.line = line;
     size_t rows = count / channels;
     size_t partial = count % channels;
     if (rows > (size_t)INT_MAX) {
         free(values);
-        return fail(ps, BVHD_E_LIMIT, line, "%s", "too many frames");
+        return fail(ps, BVHD_E_LIMIT, motion_line(rows_start, rows_line, p, end), "%s",
+                    "too many frames");
     }
     clip->motion = values;
     clip->frame_count = (int)rows;
     if (partial || cut_value)
         bvh_clip_add_warning(clip, "line %d: partial last frame (%zu of %zu values) dropped",
-                             line, partial, channels);
+                             motion_line(rows_start, rows_line, cut_value ? cut_at : p, end),
+                             partial, channels);
     if ((long long)rows != declared)
         bvh_clip_add_warning(clip, "line %d: Frames: declares %lld frames, %zu complete frames loaded",
                              frames_line, declared, rows);

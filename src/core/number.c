@@ -177,57 +177,12 @@ static bool eisel_lemire(uint64_t w, int q, double *result)
  * number_parse
  * ====================================================================== */
 
-/* Eight bytes at p (all inside the buffer) as a little-endian word. */
-static inline uint64_t load_eight(const char *p)
-{
-    uint64_t word;
-    memcpy(&word, p, sizeof word);
-#if defined(__BYTE_ORDER__) && __BYTE_ORDER__ == __ORDER_BIG_ENDIAN__
-    word = __builtin_bswap64(word);
-#endif
-    return word;
-}
-
-/* One byte per byte of `word`: zero where the byte is an ASCII digit, not
- * zero elsewhere (for the bytes up to and including the first non-digit;
- * later ones may be wrong). A byte is a digit when its high nibble is 3
- * and still 3 after adding 6 (its low nibble is at most 9); the sum's
- * carry out of a byte needs that byte at 0xFA or more, a non-digit, and
- * only disturbs the bytes after it. */
-static inline uint64_t non_digit_marks(uint64_t word)
-{
-    const uint64_t high = UINT64_C(0xF0F0F0F0F0F0F0F0);
-    return ((word & high) | (((word + UINT64_C(0x0606060606060606)) & high) >> 4)) ^
-           UINT64_C(0x3333333333333333);
-}
-
-/* The value of eight digit values 0-9, one per byte, the first in the
- * lowest byte. Pairs of digits combine in every byte (d0*10 + d1), pairs
- * of pairs in 16-bit lanes, then the two 4-digit halves. */
-static inline uint64_t eight_digit_values(uint64_t word)
-{
-    word = (word * 10 + (word >> 8)) & UINT64_C(0x00FF00FF00FF00FF);
-    word = (word * 100 + (word >> 16)) & UINT64_C(0x0000FFFF0000FFFF);
-    return (word * 10000 + (word >> 32)) & UINT64_C(0xFFFFFFFF);
-}
+/* number_load_eight, number_non_digit_marks and number_eight_digit_values
+ * are in number.h, shared with number_parse_short. */
 
 static const uint64_t powers_of_ten_u64[9] = {
     1, 10, 100, 1000, 10000, 100000, 1000000, 10000000, 100000000,
 };
-
-static inline int trailing_zeros_64(uint64_t x) /* x != 0 */
-{
-#if defined(__GNUC__) || defined(__clang__)
-    return __builtin_ctzll(x);
-#else
-    int n = 0;
-    while (!(x & 1)) {
-        x >>= 1;
-        n++;
-    }
-    return n;
-#endif
-}
 
 /* Digits from p into *w (wrapping past 19 digits: the caller counts); the
  * first non-digit or `end` stops it. Eight bytes at a time while eight lie
@@ -238,18 +193,18 @@ static inline const char *read_digits(const char *p, const char *end, uint64_t *
 {
     uint64_t v = *w;
     while (end - p >= 8) {
-        uint64_t word = load_eight(p);
-        uint64_t marks = non_digit_marks(word);
+        uint64_t word = number_load_eight(p);
+        uint64_t marks = number_non_digit_marks(word);
         if (marks == 0) {
-            v = v * 100000000 + eight_digit_values(word - UINT64_C(0x3030303030303030));
+            v = v * 100000000 + number_eight_digit_values(word - UINT64_C(0x3030303030303030));
             p += 8;
             continue;
         }
-        int run = trailing_zeros_64(marks) >> 3; /* digits before the first non-digit */
+        int run = number_first_marked_byte(marks); /* digits before the first non-digit */
         if (run > 0) {
             /* below the first non-digit no byte borrows in the subtraction */
             uint64_t digits = (word - UINT64_C(0x3030303030303030)) << (8 * (8 - run));
-            v = v * powers_of_ten_u64[run] + eight_digit_values(digits);
+            v = v * powers_of_ten_u64[run] + number_eight_digit_values(digits);
             p += run;
         }
         *w = v;

@@ -9,6 +9,8 @@
 
 #include <stdbool.h>
 #include <stddef.h>
+#include <stdint.h>
+#include <string.h>
 
 /* Read a decimal number [+-]? (D+ [. D*] | . D+) ([eE] [+-]? D+)? starting
  * at `text` and ending no later than `end` (never reads a byte at or past
@@ -42,5 +44,154 @@ const char *number_parse_count(const char *text, const char *end, long long *val
  * the length written (buffer of at least 32 bytes). Negative zero is
  * written as "-0". */
 int number_format(char *buffer, size_t size, double value);
+
+/* The common short form of number_parse, inline for loops that read
+ * millions of values: [-]D{0,7}[.D{0,7}] with at least one digit, followed
+ * by a whitespace byte (' ', \t, \n, \v, \f, \r) inside [text, end).
+ * Returns a pointer to that whitespace byte and sets *value to the same
+ * double number_parse gives (at most 14 digits and a power of ten of at
+ * most 7: one exact integer, one correctly rounded division). Returns NULL
+ * for anything else (longer runs of digits, '+', an exponent, a number
+ * ending at `end` or not followed by whitespace, fewer than 8 bytes left
+ * where it would read a word): the caller then calls number_parse, which
+ * reads every form. Never reads a byte at or past `end`. Defined below. */
+static inline const char *number_parse_short(const char *text, const char *end, double *value);
+
+/* ======================================================================
+ * inline definitions: digit runs eight bytes at a time (SWAR)
+ * ====================================================================== */
+
+/* Eight bytes at p (all inside the buffer) as a little-endian word: the
+ * byte at p is the lowest. */
+static inline uint64_t number_load_eight(const char *p)
+{
+    uint64_t word;
+    memcpy(&word, p, sizeof word);
+#if defined(__BYTE_ORDER__) && __BYTE_ORDER__ == __ORDER_BIG_ENDIAN__
+    word = __builtin_bswap64(word);
+#endif
+    return word;
+}
+
+/* One byte per byte of `word`: zero where the byte is an ASCII digit, not
+ * zero elsewhere (for the bytes up to and including the first non-digit;
+ * later ones may be wrong). A byte is a digit when its high nibble is 3
+ * and still 3 after adding 6 (its low nibble is at most 9); the sum's
+ * carry out of a byte needs that byte at 0xFA or more, a non-digit, and
+ * only disturbs the bytes after it. */
+static inline uint64_t number_non_digit_marks(uint64_t word)
+{
+    const uint64_t high = UINT64_C(0xF0F0F0F0F0F0F0F0);
+    return ((word & high) | (((word + UINT64_C(0x0606060606060606)) & high) >> 4)) ^
+           UINT64_C(0x3333333333333333);
+}
+
+/* The value of eight digit values 0-9, one per byte, the first in the
+ * lowest byte. Pairs of digits combine in every byte (d0*10 + d1), pairs
+ * of pairs in 16-bit lanes, then the two 4-digit halves. */
+static inline uint64_t number_eight_digit_values(uint64_t word)
+{
+    word = (word * 10 + (word >> 8)) & UINT64_C(0x00FF00FF00FF00FF);
+    word = (word * 100 + (word >> 16)) & UINT64_C(0x0000FFFF0000FFFF);
+    return (word * 10000 + (word >> 32)) & UINT64_C(0xFFFFFFFF);
+}
+
+/* Index of the lowest non-zero byte of x (x != 0). */
+static inline int number_first_marked_byte(uint64_t x)
+{
+#if defined(__GNUC__) || defined(__clang__)
+    return __builtin_ctzll(x) >> 3;
+#else
+    int n = 0;
+    while (!(x & 0xFF)) {
+        x >>= 8;
+        n++;
+    }
+    return n;
+#endif
+}
+
+/* The value of the first `count` (1-8) ASCII digits of `word` (lowest byte
+ * first). A byte past them may borrow when '0' is taken away, but a borrow
+ * only moves up, into bytes the shift then drops. */
+static inline uint64_t number_digits_value(uint64_t word, int count)
+{
+    uint64_t digits = (word - UINT64_C(0x3030303030303030)) << (8 * (8 - count));
+    return number_eight_digit_values(digits);
+}
+
+/* The low `count` (0-7) bytes of word. */
+static inline uint64_t number_low_bytes(uint64_t word, int count)
+{
+    return word & ((UINT64_C(1) << (8 * count)) - 1);
+}
+
+/* Whether c is one of the six whitespace bytes the BVH grammar separates
+ * words with. */
+static inline bool number_is_space_byte(unsigned char c)
+{
+    return c <= ' ' && ((UINT64_C(0x100003E00) >> c) & 1);
+}
+
+static inline const char *number_parse_short(const char *text, const char *end, double *value)
+{
+    static const double powers[8] = {1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7};
+    static const uint64_t scales[8] = {1, 10, 100, 1000, 10000, 100000, 1000000, 10000000};
+    const char *p = text;
+    if (end - p < 9)
+        return NULL;
+    bool negative = *p == '-';
+    p += negative;
+    uint64_t word = number_load_eight(p);
+    uint64_t marks = number_non_digit_marks(word);
+    if (marks == 0)
+        return NULL;                                    /* 8 or more integer digits */
+    int integer_digits = number_first_marked_byte(marks);
+    uint64_t w;
+    int fraction_digits = 0;
+    const char *stop;                                   /* the byte after the number */
+    if ((unsigned char)(word >> (8 * integer_digits)) != '.') {
+        if (integer_digits == 0)
+            return NULL;
+        w = number_digits_value(word, integer_digits);
+        stop = p + integer_digits;
+    } else {
+        const char *fraction = p + integer_digits + 1;
+        uint64_t fraction_word, fraction_marks;
+        if (integer_digits < 7 && (marks >> (8 * (integer_digits + 1))) != 0) {
+            /* the fraction ends inside the same word */
+            fraction_word = word >> (8 * (integer_digits + 1));
+            fraction_marks = marks >> (8 * (integer_digits + 1));
+        } else {
+            if (end - fraction < 8)
+                return NULL;
+            fraction_word = number_load_eight(fraction);
+            fraction_marks = number_non_digit_marks(fraction_word);
+            if (fraction_marks == 0)
+                return NULL;                            /* 8 or more fraction digits */
+        }
+        fraction_digits = number_first_marked_byte(fraction_marks);
+        int digits = integer_digits + fraction_digits;
+        if (digits == 0)
+            return NULL;                                /* "." */
+        if (digits <= 8) {
+            /* both runs side by side in one word, the '.' left out */
+            w = number_digits_value(number_low_bytes(word, integer_digits) |
+                                    fraction_word << (8 * integer_digits), digits);
+        } else {
+            w = number_digits_value(word, integer_digits) * scales[fraction_digits] +
+                number_digits_value(fraction_word, fraction_digits);
+        }
+        stop = fraction + fraction_digits;
+    }
+    /* stop lies inside a loaded word, so inside the buffer */
+    if (!number_is_space_byte((unsigned char)*stop))
+        return NULL;
+    double result = (double)w;                          /* w < 10^14: exact */
+    if (fraction_digits)
+        result /= powers[fraction_digits];              /* exact operands, one rounding */
+    *value = negative ? -result : result;
+    return stop;
+}
 
 #endif

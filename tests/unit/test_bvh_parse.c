@@ -1247,6 +1247,43 @@ static void test_truncated_messages(void **state)
     assert_string_equal(err.message, "expected a number for OFFSET, found '-'");
 }
 
+/* The MOTION loop counts lines only when a message needs one (from the
+ * start of the rows): a bad value and the partial-row warning name the same line as the tokenizer would, with LF,
+ * CRLF, lone CR and blank lines between the rows. */
+static void test_motion_lines_with_every_line_ending(void **state)
+{
+    (void)state;
+    const char *head = "HIERARCHY\nROOT R\n{\n OFFSET 0 0 0\n CHANNELS 3 Zrotation Xrotation "
+                       "Yrotation\n}\nMOTION\nFrames: 5\nFrame Time: 0.1\n";
+    const char *endings[] = {"\n", "\r\n", "\r", "\n\n", " \r\n\r"};
+    const int breaks[] = {1, 1, 1, 2, 2};
+    for (int e = 0; e < 5; e++)
+        for (int bad_row = 0; bad_row < 5; bad_row++) {
+            char text[1024];
+            int n = snprintf(text, sizeof text, "%s", head);
+            for (int row = 0; row < 5; row++)
+                n += snprintf(text + n, sizeof text - (size_t)n, "%s 12.5 -3.25%s",
+                              row == bad_row ? "1x" : "1", endings[e]);
+            int expected = 10 + bad_row * breaks[e];
+            bvhd_error err = parse_fails(text, (size_t)n, NULL);
+            if (err.line != expected || strcmp(err.message, "motion value '1x' is not a number"))
+                fail_msg("ending %d, row %d: line %d \"%s\", expected line %d", e, bad_row,
+                         err.line, err.message, expected);
+            /* the same rows cut after two values of the bad row */
+            n = snprintf(text, sizeof text, "%s", head);
+            for (int row = 0; row < bad_row; row++)
+                n += snprintf(text + n, sizeof text - (size_t)n, "1 12.5 -3.25%s", endings[e]);
+            n += snprintf(text + n, sizeof text - (size_t)n, "1 12.5");
+            bvh_clip *clip = parse_ok(text);
+            char warning[64];
+            snprintf(warning, sizeof warning, "line %d: partial last frame (2 of 3", expected);
+            if (!has_warning(clip, warning))
+                fail_msg("ending %d, row %d: no \"%s\" (first: %s)", e, bad_row, warning,
+                         clip->warning_count ? clip->warnings[0] : "-");
+            bvh_clip_free(clip);
+        }
+}
+
 /* A MOTION section cut inside its last value, also right after a sign, a
  * point or an exponent mark, loads the complete rows and drops the partial
  * one with a warning. A lone sign with more data after it stays an error. */
@@ -1399,6 +1436,7 @@ int main(void)
         cmocka_unit_test(test_truncated_hierarchy_every_offset),
         cmocka_unit_test(test_truncated_messages),
         cmocka_unit_test(test_motion_cut_inside_a_value),
+        cmocka_unit_test(test_motion_lines_with_every_line_ending),
         cmocka_unit_test(test_long_number_at_end_of_input),
         cmocka_unit_test(test_motion_overflow_refused_and_values_at_end),
     };
