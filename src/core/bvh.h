@@ -58,7 +58,7 @@ typedef struct {
 typedef struct {
     int max_joints;             /* default 1024, End Sites included */
     int max_depth;              /* default 1024 levels of nesting */
-    size_t max_motion_bytes;    /* default 1 GiB of decoded motion and derived data */
+    size_t max_motion_bytes;    /* default 1 GiB of MOTION values kept (8 bytes each) */
 } bvh_parse_options;
 
 enum {

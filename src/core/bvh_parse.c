@@ -643,11 +643,12 @@ static int motion_line(const char *from, int line, const char *at, const char *e
     return line;
 }
 
-/* Bytes of decoded and derived data one frame needs. */
+/* Bytes one frame of the clip keeps: its MOTION row (the clip stores
+ * nothing else per frame; local poses are derived when asked for). Zero
+ * for a skeleton without channels. */
 static size_t bytes_per_frame(const bvh_clip *clip)
 {
-    return (size_t)clip->channel_count * sizeof(double) +
-           (size_t)clip->joint_count * 7 * sizeof(double);
+    return (size_t)clip->channel_count * sizeof(double);
 }
 
 static int parse_motion(parser *ps)
@@ -660,7 +661,7 @@ static int parse_motion(parser *ps)
         return rc;
     size_t per_frame = bytes_per_frame(clip);
     size_t limit = ps->options->max_motion_bytes;
-    if (declared > 0 && (unsigned long long)declared > limit / per_frame) {
+    if (per_frame > 0 && declared > 0 && (unsigned long long)declared > limit / per_frame) {
         char text[96];
         snprintf(text, sizeof text, "Frames: %lld needs more than %zu MiB (the configured limit)",
                  declared, limit >> 20);

@@ -987,7 +987,7 @@ static void test_motion_memory_limits(void **state)
                                      "MOTION\nFrames: 1\nFrame Time: 0.01\n");
     for (int i = 0; i < 360 * 40 && n + 4 < size; i++)
         n += (size_t)snprintf(text + n, size - n, "0 ");
-    options.max_motion_bytes = 10 * 1024; /* about 2 frames of 360 values + derived data */
+    options.max_motion_bytes = 10 * 1024; /* 3 rows of 360 values */
     err = parse_fails(text, n, &options);
     assert_int_equal(err.code, BVHD_E_LIMIT);
     /* and without the limit the same text loads, 40 rows */
@@ -996,6 +996,54 @@ static void test_motion_memory_limits(void **state)
     assert_int_equal(clip->frame_count, 40);
     bvh_clip_free(clip);
     free(text);
+}
+
+/* The memory limit counts what a clip keeps per frame, its MOTION row (8
+ * bytes a value), not the derived local poses it no longer stores: a limit
+ * of exactly two rows admits Frames: 2 and refuses the value that would
+ * start a third row, on its line. */
+static void test_motion_limit_counts_the_rows_kept(void **state)
+{
+    (void)state;
+    /* 30 joints of 3 channels: 90 values, 720 bytes a row */
+    char text[8192];
+    int n = snprintf(text, sizeof text, "HIERARCHY\n");
+    for (int i = 0; i < 30; i++)
+        n += snprintf(text + n, sizeof text - (size_t)n,
+                      "ROOT r%d\n{\nOFFSET 0 0 0\nCHANNELS 3 Zrotation Xrotation Yrotation\n}\n", i);
+    int hierarchy = n;
+    const int motion_line = 2 + 5 * 30; /* the line of MOTION */
+    bvh_parse_options options = {.max_motion_bytes = 2 * 90 * sizeof(double)};
+    for (int rows = 1; rows <= 3; rows++) {
+        n = hierarchy + snprintf(text + hierarchy, sizeof text - (size_t)hierarchy,
+                                 "MOTION\nFrames: %d\nFrame Time: 0.01\n", rows);
+        for (int row = 0; row < rows; row++) {
+            for (int v = 0; v < 90; v++)
+                n += snprintf(text + n, sizeof text - (size_t)n, v ? " %d" : "%d", row + v);
+            n += snprintf(text + n, sizeof text - (size_t)n, "\r\n");
+        }
+        bvh_clip *clip = NULL;
+        bvhd_error err = {0};
+        int rc = parse_exact(text, (size_t)n, &options, &clip, &err);
+        if (rows <= 2) {
+            if (rc != 0)
+                fail_msg("%d rows within a 2-row limit: refused: line %d: %s", rows, err.line,
+                         err.message);
+            assert_int_equal(clip->frame_count, rows);
+            assert_true(clip->motion[rows * 90 - 1] == rows - 1 + 89);
+            bvh_clip_free(clip);
+        } else {
+            /* Frames: 3 is refused at once, on its line */
+            assert_int_equal(rc, BVHD_E_LIMIT);
+            assert_int_equal(err.line, motion_line + 1);
+        }
+    }
+    /* a header that says 1 frame over three rows: the first value of the
+     * third row (line motion_line + 5) is the one past the limit */
+    memcpy(strstr(text + hierarchy, "Frames: 3"), "Frames: 1", 9);
+    bvhd_error err = parse_fails(text, (size_t)n, &options);
+    assert_int_equal(err.code, BVHD_E_LIMIT);
+    assert_int_equal(err.line, motion_line + 5);
 }
 
 /* ---- mutations ------------------------------------------------------------------------ */
@@ -1437,6 +1485,7 @@ int main(void)
         cmocka_unit_test(test_truncated_messages),
         cmocka_unit_test(test_motion_cut_inside_a_value),
         cmocka_unit_test(test_motion_lines_with_every_line_ending),
+        cmocka_unit_test(test_motion_limit_counts_the_rows_kept),
         cmocka_unit_test(test_long_number_at_end_of_input),
         cmocka_unit_test(test_motion_overflow_refused_and_values_at_end),
     };
