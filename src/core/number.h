@@ -46,15 +46,15 @@ const char *number_parse_count(const char *text, const char *end, long long *val
 int number_format(char *buffer, size_t size, double value);
 
 /* The common short form of number_parse, inline for loops that read
- * millions of values: [-]D{0,7}[.D{0,7}] with at least one digit, followed
- * by a whitespace byte (' ', \t, \n, \v, \f, \r) inside [text, end).
+ * millions of values: [-]D{0,7}[.D{0,7}] with at least one digit and at
+ * most 15 bytes, followed by a whitespace byte (' ', \t, \n, \v, \f, \r).
  * Returns a pointer to that whitespace byte and sets *value to the same
  * double number_parse gives (at most 14 digits and a power of ten of at
  * most 7: one exact integer, one correctly rounded division). Returns NULL
  * for anything else (longer runs of digits, '+', an exponent, a number
- * ending at `end` or not followed by whitespace, fewer than 8 bytes left
- * where it would read a word): the caller then calls number_parse, which
- * reads every form. Never reads a byte at or past `end`. Defined below. */
+ * ending at `end` or not followed by whitespace, fewer than 17 bytes
+ * from `text` to `end`): the caller then calls number_parse, which reads
+ * every form. Never reads a byte at or past `end`. Defined below. */
 static inline const char *number_parse_short(const char *text, const char *end, double *value);
 
 /* ======================================================================
@@ -94,6 +94,15 @@ static inline uint64_t number_eight_digit_values(uint64_t word)
     word = (word * 10 + (word >> 8)) & UINT64_C(0x00FF00FF00FF00FF);
     word = (word * 100 + (word >> 16)) & UINT64_C(0x0000FFFF0000FFFF);
     return (word * 10000 + (word >> 32)) & UINT64_C(0xFFFFFFFF);
+}
+
+/* The top bit of each byte of `word` below '!' (0x21: the whitespace
+ * bytes and other control bytes), for the bytes up to and including the
+ * first such byte; zero when there is none. A borrow of the subtraction
+ * leaves only such a byte, and only reaches the bytes after it. */
+static inline uint64_t number_low_byte_marks(uint64_t word)
+{
+    return (word - UINT64_C(0x2121212121212121)) & ~word & UINT64_C(0x8080808080808080);
 }
 
 /* Index of the lowest non-zero byte of x (x != 0). */
@@ -137,59 +146,52 @@ static inline const char *number_parse_short(const char *text, const char *end, 
 {
     static const double powers[8] = {1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7};
     static const uint64_t scales[8] = {1, 10, 100, 1000, 10000, 100000, 1000000, 10000000};
-    const char *p = text;
-    if (end - p < 9)
+    /* In a loop over values the next value's start depends on where this
+     * one stops, so that is found first and alone: the first byte below
+     * '!' in the 16 bytes at text, from two loads at text. The digits are
+     * read off that chain (a '.' or not, the fraction loaded at the '.' +
+     * 1 or at the integer's end, where it then starts with the stop byte),
+     * and must end exactly at the stop. */
+    if (end - text < 17)
         return NULL;
-    bool negative = *p == '-';
-    p += negative;
-    uint64_t word = number_load_eight(p);
+    uint64_t head = number_load_eight(text), tail = number_load_eight(text + 8);
+    uint64_t head_stops = number_low_byte_marks(head), tail_stops = number_low_byte_marks(tail);
+    if ((head_stops | tail_stops) == 0)
+        return NULL;                                    /* 16 bytes without a space */
+    const char *stop = text + (head_stops ? number_first_marked_byte(head_stops)
+                                          : 8 + number_first_marked_byte(tail_stops));
+    bool negative = *text == '-';
+    const char *p = text + negative;
+    uint64_t word = negative ? (head >> 8) | (tail << 56) : head;
     uint64_t marks = number_non_digit_marks(word);
     if (marks == 0)
         return NULL;                                    /* 8 or more integer digits */
     int integer_digits = number_first_marked_byte(marks);
+    bool point = (unsigned char)(word >> (8 * integer_digits)) == '.';
+    const char *fraction = p + integer_digits + point;  /* at most text + 9 */
+    uint64_t fraction_word = number_load_eight(fraction);
+    uint64_t fraction_marks = number_non_digit_marks(fraction_word);
+    if (fraction_marks == 0)
+        return NULL;                                    /* 8 or more fraction digits */
+    int fraction_digits = number_first_marked_byte(fraction_marks);
+    int digits = integer_digits + fraction_digits;
+    if (fraction + fraction_digits != stop || digits == 0 ||
+        !number_is_space_byte((unsigned char)*stop))
+        return NULL;                                    /* "1x", "1e5", "-", "." */
     uint64_t w;
-    int fraction_digits = 0;
-    const char *stop;                                   /* the byte after the number */
-    if ((unsigned char)(word >> (8 * integer_digits)) != '.') {
-        if (integer_digits == 0)
-            return NULL;
-        w = number_digits_value(word, integer_digits);
-        stop = p + integer_digits;
+    if (digits <= 8) {
+        /* both runs side by side in one word, the '.' left out */
+        w = number_digits_value(number_low_bytes(word, integer_digits) |
+                                fraction_word << (8 * integer_digits), digits);
     } else {
-        const char *fraction = p + integer_digits + 1;
-        uint64_t fraction_word, fraction_marks;
-        if (integer_digits < 7 && (marks >> (8 * (integer_digits + 1))) != 0) {
-            /* the fraction ends inside the same word */
-            fraction_word = word >> (8 * (integer_digits + 1));
-            fraction_marks = marks >> (8 * (integer_digits + 1));
-        } else {
-            if (end - fraction < 8)
-                return NULL;
-            fraction_word = number_load_eight(fraction);
-            fraction_marks = number_non_digit_marks(fraction_word);
-            if (fraction_marks == 0)
-                return NULL;                            /* 8 or more fraction digits */
-        }
-        fraction_digits = number_first_marked_byte(fraction_marks);
-        int digits = integer_digits + fraction_digits;
-        if (digits == 0)
-            return NULL;                                /* "." */
-        if (digits <= 8) {
-            /* both runs side by side in one word, the '.' left out */
-            w = number_digits_value(number_low_bytes(word, integer_digits) |
-                                    fraction_word << (8 * integer_digits), digits);
-        } else {
-            w = number_digits_value(word, integer_digits) * scales[fraction_digits] +
-                number_digits_value(fraction_word, fraction_digits);
-        }
-        stop = fraction + fraction_digits;
+        w = number_digits_value(word, integer_digits) * scales[fraction_digits] +
+            number_digits_value(fraction_word, fraction_digits);
     }
-    /* stop lies inside a loaded word, so inside the buffer */
-    if (!number_is_space_byte((unsigned char)*stop))
-        return NULL;
-    double result = (double)w;                          /* w < 10^14: exact */
+    /* w < 10^14 and 10^fraction_digits are exact: one rounding (and no
+     * division for whole numbers, which whole rows of zeros are) */
+    double result = (double)w;
     if (fraction_digits)
-        result /= powers[fraction_digits];              /* exact operands, one rounding */
+        result /= powers[fraction_digits];
     *value = negative ? -result : result;
     return stop;
 }

@@ -96,6 +96,7 @@ static void test_short_every_shape(void **state)
                                 answered += got;
                                 unsigned char next = has_next ? (unsigned char)nexts[n] : pad ? ' ' : 'x';
                                 int short_form = s < 2 && integer <= 7 && fraction <= 7 &&
+                                                 (s == 1) + integer + point + fraction <= 15 &&
                                                  integer + fraction > 0 && e == 0 &&
                                                  (next == ' ' || (next >= '\t' && next <= '\r'));
                                 if (short_form && k >= 17) {
@@ -113,7 +114,7 @@ static void test_short_every_shape(void **state)
 }
 
 /* Random MOTION-like values (1-7 integer digits, 0-7 decimals, either
- * sign) against strtod, a million of them. */
+ * sign, at most 15 bytes) against strtod, a million of them. */
 static void test_short_random_values(void **state)
 {
     (void)state;
@@ -127,6 +128,8 @@ static void test_short_random_values(void **state)
         int k = 0;
         if ((seed >> 16) & 1)
             text[k++] = '-';
+        if (k + integer + 1 + decimals > 15)
+            decimals = 15 - 1 - k - integer; /* the short form's 15 bytes */
         unsigned long long digits = seed >> 20;
         for (int d = 0; d < integer; d++, digits /= 10)
             text[k++] = (char)('0' + digits % 10);
@@ -135,8 +138,8 @@ static void test_short_random_values(void **state)
             for (int d = 0; d < decimals; d++, digits /= 10)
                 text[k++] = (char)('0' + digits % 10);
         }
-        memcpy(text + k, " 0.000000 ", 10);
-        if (!check_one(text, (size_t)k + 10))
+        memcpy(text + k, " 0.000000 0.000000", 18);
+        if (!check_one(text, (size_t)k + 18))
             fail_msg("\"%.*s\": passed on", k, text);
     }
 }
