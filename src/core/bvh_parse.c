@@ -45,9 +45,10 @@ typedef struct {
     int line;
 } token;
 
+/* ' ', \t, \n, \v, \f, \r (one bit test, number.h) */
 static inline int is_space(char c)
 {
-    return c == ' ' || c == '\t' || c == '\n' || c == '\r' || c == '\f' || c == '\v';
+    return number_is_space_byte((unsigned char)c);
 }
 
 /* Skip whitespace, counting LF, CRLF and lone CR as one line break each. */
@@ -66,21 +67,39 @@ static inline void skip_space(cursor *cur)
     cur->p = p;
 }
 
-/* Next whitespace-delimited word; length 0 at end of input. */
+/* Next whitespace-delimited word; length 0 at end of input. The word's
+ * end is looked for eight bytes at a time (the first byte below '!'),
+ * then confirmed to be whitespace: other control bytes belong to words. */
 static token next_token(cursor *cur)
 {
     skip_space(cur);
     token t = {cur->p, 0, cur->line};
-    while (cur->p < cur->end && !is_space(*cur->p))
-        cur->p++;
-    t.length = (size_t)(cur->p - t.text);
+    const char *p = cur->p, *end = cur->end;
+    for (;;) {
+        while (end - p >= 8) {
+            uint64_t stops = number_low_byte_marks(number_load_eight(p));
+            if (stops) {
+                p += number_first_marked_byte(stops);
+                break;
+            }
+            p += 8;
+        }
+        while (p < end && (unsigned char)*p > ' ')
+            p++;
+        if (p >= end || is_space(*p))
+            break;
+        p++; /* a control byte inside the word */
+    }
+    cur->p = p;
+    t.length = (size_t)(p - t.text);
     return t;
 }
 
-static int token_is(const token *t, const char *word)
+static inline int token_is(const token *t, const char *word)
 {
     size_t n = strlen(word);
-    return t->length == n && memcmp(t->text, word, n) == 0;
+    /* the first byte settles most comparisons without a call */
+    return t->length == n && (n == 0 || t->text[0] == word[0]) && memcmp(t->text, word, n) == 0;
 }
 
 /* Whether nothing but whitespace follows `p` up to the end of input. */
@@ -194,6 +213,13 @@ static int expect_word(parser *ps, const char *word)
 
 static int read_number(parser *ps, double *value, const char *what)
 {
+    /* the common short form, read in place: it ends where its word does */
+    skip_space(&ps->cur);
+    const char *stop = number_parse_short(ps->cur.p, ps->cur.end, value);
+    if (stop != NULL) {
+        ps->cur.p = stop;
+        return 0;
+    }
     token t = next_token(&ps->cur);
     const char *after = t.length ? number_parse(t.text, t.text + t.length, value) : NULL;
     if (after != t.text + t.length || t.length == 0) {

@@ -55,7 +55,13 @@ int number_format(char *buffer, size_t size, double value);
  * ending at `end` or not followed by whitespace, fewer than 17 bytes
  * from `text` to `end`): the caller then calls number_parse, which reads
  * every form. Never reads a byte at or past `end`. Defined below. */
-static inline const char *number_parse_short(const char *text, const char *end, double *value);
+#if defined(__GNUC__) || defined(__clang__)
+#define NUMBER_ALWAYS_INLINE __attribute__((always_inline))
+#else
+#define NUMBER_ALWAYS_INLINE
+#endif
+static inline NUMBER_ALWAYS_INLINE const char *number_parse_short(const char *text, const char *end,
+                                                                  double *value);
 
 /* ======================================================================
  * inline definitions: digit runs eight bytes at a time (SWAR)
@@ -142,7 +148,8 @@ static inline bool number_is_space_byte(unsigned char c)
     return c <= ' ' && ((UINT64_C(0x100003E00) >> c) & 1);
 }
 
-static inline const char *number_parse_short(const char *text, const char *end, double *value)
+static inline NUMBER_ALWAYS_INLINE const char *number_parse_short(const char *text, const char *end,
+                                                                  double *value)
 {
     static const double powers[8] = {1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7};
     static const uint64_t scales[8] = {1, 10, 100, 1000, 10000, 100000, 1000000, 10000000};
