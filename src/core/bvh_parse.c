@@ -45,9 +45,10 @@ typedef struct {
     int line;
 } token;
 
+/* ' ', \t, \n, \v, \f, \r (one bit test, number.h) */
 static inline int is_space(char c)
 {
-    return c == ' ' || c == '\t' || c == '\n' || c == '\r' || c == '\f' || c == '\v';
+    return number_is_space_byte((unsigned char)c);
 }
 
 /* Skip whitespace, counting LF, CRLF and lone CR as one line break each. */
@@ -66,21 +67,39 @@ static inline void skip_space(cursor *cur)
     cur->p = p;
 }
 
-/* Next whitespace-delimited word; length 0 at end of input. */
+/* Next whitespace-delimited word; length 0 at end of input. The word's
+ * end is looked for eight bytes at a time (the first byte below '!'),
+ * then confirmed to be whitespace: other control bytes belong to words. */
 static token next_token(cursor *cur)
 {
     skip_space(cur);
     token t = {cur->p, 0, cur->line};
-    while (cur->p < cur->end && !is_space(*cur->p))
-        cur->p++;
-    t.length = (size_t)(cur->p - t.text);
+    const char *p = cur->p, *end = cur->end;
+    for (;;) {
+        while (end - p >= 8) {
+            uint64_t stops = number_low_byte_marks(number_load_eight(p));
+            if (stops) {
+                p += number_first_marked_byte(stops);
+                break;
+            }
+            p += 8;
+        }
+        while (p < end && (unsigned char)*p > ' ')
+            p++;
+        if (p >= end || is_space(*p))
+            break;
+        p++; /* a control byte inside the word */
+    }
+    cur->p = p;
+    t.length = (size_t)(p - t.text);
     return t;
 }
 
-static int token_is(const token *t, const char *word)
+static inline int token_is(const token *t, const char *word)
 {
     size_t n = strlen(word);
-    return t->length == n && memcmp(t->text, word, n) == 0;
+    /* the first byte settles most comparisons without a call */
+    return t->length == n && (n == 0 || t->text[0] == word[0]) && memcmp(t->text, word, n) == 0;
 }
 
 /* Whether nothing but whitespace follows `p` up to the end of input. */
@@ -194,6 +213,13 @@ static int expect_word(parser *ps, const char *word)
 
 static int read_number(parser *ps, double *value, const char *what)
 {
+    /* the common short form, read in place: it ends where its word does */
+    skip_space(&ps->cur);
+    const char *stop = number_parse_short(ps->cur.p, ps->cur.end, value);
+    if (stop != NULL) {
+        ps->cur.p = stop;
+        return 0;
+    }
     token t = next_token(&ps->cur);
     const char *after = t.length ? number_parse(t.text, t.text + t.length, value) : NULL;
     if (after != t.text + t.length || t.length == 0) {
@@ -633,11 +659,22 @@ static int parse_motion_header(parser *ps, long long *declared_frames, int *fram
     return 0;
 }
 
-/* Bytes of decoded and derived data one frame needs. */
+/* The line `at` is on, counting from `from` (on line `line`) with the
+ * rules of skip_space: LF, CRLF and a lone CR are one break each. */
+static int motion_line(const char *from, int line, const char *at, const char *end)
+{
+    for (const char *c = from; c < at; c++)
+        if (*c == '\n' || (*c == '\r' && (c + 1 >= end || c[1] != '\n')))
+            line++;
+    return line;
+}
+
+/* Bytes one frame of the clip keeps: its MOTION row (the clip stores
+ * nothing else per frame; local poses are derived when asked for). Zero
+ * for a skeleton without channels. */
 static size_t bytes_per_frame(const bvh_clip *clip)
 {
-    return (size_t)clip->channel_count * sizeof(double) +
-           (size_t)clip->joint_count * 7 * sizeof(double);
+    return (size_t)clip->channel_count * sizeof(double);
 }
 
 static int parse_motion(parser *ps)
@@ -650,7 +687,7 @@ static int parse_motion(parser *ps)
         return rc;
     size_t per_frame = bytes_per_frame(clip);
     size_t limit = ps->options->max_motion_bytes;
-    if (declared > 0 && (unsigned long long)declared > limit / per_frame) {
+    if (per_frame > 0 && declared > 0 && (unsigned long long)declared > limit / per_frame) {
         char text[96];
         snprintf(text, sizeof text, "Frames: %lld needs more than %zu MiB (the configured limit)",
                  declared, limit >> 20);
@@ -689,52 +726,57 @@ static int parse_motion(parser *ps)
         return fail(ps, BVHD_E_NOMEM, frames_line, "%s", "out of memory");
     size_t count = 0;
     bool cut_value = false; /* the input ends inside a value */
+    const char *cut_at = NULL; /* where that value starts */
     size_t max_values = (limit / per_frame) * channels;
     const char *p = ps->cur.p, *end = ps->cur.end;
-    int line = ps->cur.line;
+    /* Lines are not counted per value: a message that needs one counts
+     * the line breaks from the start of the rows (motion_line). */
+    const char *rows_start = p;
+    int rows_line = ps->cur.line;
     for (;;) {
-        /* inline whitespace skip: this loop reads every byte of the MOTION.
-         * Every whitespace byte is at most ' ', and a value starts above
-         * it, so one compare ends the skip on the common path. */
-        while (p < end && (unsigned char)*p <= ' ' && is_space(*p)) {
-            if (*p == '\n' || (*p == '\r' && (p + 1 >= end || p[1] != '\n')))
-                line++;
+        /* every whitespace byte is at most ' ' and a value starts above
+         * it, so one compare ends the skip on the common path */
+        while (p < end && number_is_space_byte((unsigned char)*p))
             p++;
-        }
         if (p >= end)
             break;
         double v;
-        const char *after = number_parse(p, end, &v);
-        if (after == NULL || (after < end && ((unsigned char)*after > ' ' || !is_space(*after)))) {
-            token t = {p, 0, line};
-            while (t.text + t.length < end && !is_space(t.text[t.length]))
-                t.length++;
-            if (token_is_cut_number(&t, end)) {
-                /* "-", ".", "1e-" as the last word: a value cut short, so
-                 * its row is partial whatever the count */
-                cut_value = true;
-                p = end;
-                break;
+        const char *after = number_parse_short(p, end, &v);
+        if (after == NULL) {
+            after = number_parse(p, end, &v);
+            if (after == NULL || (after < end && !number_is_space_byte((unsigned char)*after))) {
+                token t = {p, 0, motion_line(rows_start, rows_line, p, end)};
+                while (t.text + t.length < end && !is_space(t.text[t.length]))
+                    t.length++;
+                if (token_is_cut_number(&t, end)) {
+                    /* "-", ".", "1e-" as the last word: a value cut short, so
+                     * its row is partial whatever the count */
+                    cut_value = true;
+                    cut_at = p;
+                    p = end;
+                    break;
+                }
+                free(values);
+                return fail_token(ps, &t, "motion value %s is not a number");
             }
-            free(values);
-            return fail_token(ps, &t, "motion value %s is not a number");
-        }
-        if (!isfinite(v)) {
-            token t = {p, (size_t)(after - p), line};
-            free(values);
-            return fail_token(ps, &t, "motion value %s is not finite");
+            if (!isfinite(v)) {
+                token t = {p, (size_t)(after - p), motion_line(rows_start, rows_line, p, end)};
+                free(values);
+                return fail_token(ps, &t, "motion value %s is not finite");
+            }
         }
         if (count == capacity) {
             if (count >= max_values) {
                 free(values);
-                return fail(ps, BVHD_E_LIMIT, line, "%s",
+                return fail(ps, BVHD_E_LIMIT, motion_line(rows_start, rows_line, p, end), "%s",
                             "MOTION data past the configured memory limit");
             }
             size_t grown_capacity = capacity * 2;
             double *grown = realloc(values, grown_capacity * sizeof *grown);
             if (grown == NULL) {
                 free(values);
-                return fail(ps, BVHD_E_NOMEM, line, "%s", "out of memory");
+                return fail(ps, BVHD_E_NOMEM, motion_line(rows_start, rows_line, p, end), "%s",
+                            "out of memory");
             }
             values = grown;
             capacity = grown_capacity;
@@ -743,12 +785,12 @@ static int parse_motion(parser *ps)
         p = after;
     }
     ps->cur.p = p;
-    ps->cur.line = line;
     size_t rows = count / channels;
     size_t partial = count % channels;
     if (rows > (size_t)INT_MAX) {
         free(values);
-        return fail(ps, BVHD_E_LIMIT, line, "%s", "too many frames");
+        return fail(ps, BVHD_E_LIMIT, motion_line(rows_start, rows_line, p, end), "%s",
+                    "too many frames");
     }
     /* no slack kept: a Frames: count above the rows, or a realloc that
      * doubled for one extra row, would otherwise stay allocated for the
@@ -762,7 +804,8 @@ static int parse_motion(parser *ps)
     clip->frame_count = (int)rows;
     if (partial || cut_value)
         bvh_clip_add_warning(clip, "line %d: partial last frame (%zu of %zu values) dropped",
-                             line, partial, channels);
+                             motion_line(rows_start, rows_line, cut_value ? cut_at : p, end),
+                             partial, channels);
     if ((long long)rows != declared)
         bvh_clip_add_warning(clip, "line %d: Frames: declares %lld frames, %zu complete frames loaded",
                              frames_line, declared, rows);
