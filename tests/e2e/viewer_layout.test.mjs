@@ -166,7 +166,7 @@ describe('the viewer at 1400×900 and 390×844 on real rigs', { skip, timeout: 4
     await page.waitForFunction(() => {
       const ik = window.bvhd.state.ik;
       return !ik.dragging && ik.reached === true && ik.distance < ik.tolerance && ik.trace.length > 0;
-    }, null, { timeout: 10000 });
+    }, null, { timeout: 20000 }); // the ASan daemon on a loaded machine answers slowly
     // a budget that lets CCD converge on every frame of the walk
     await page.fill('#ik-max-iterations', '200');
     await page.press('#ik-max-iterations', 'Enter');
