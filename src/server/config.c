@@ -89,6 +89,19 @@ static const config_key keys[] = {
      "WebSocket: close a connection silent this long (pings keep it alive)"},
     {"ws_max_messages_per_s", KEY_INT, FIELD(ws_max_messages_per_s), "200", 1, 100000,
      "WebSocket: client messages per second before the connection is closed with 1008"},
+    {"ws_max_handshakes", KEY_INT, FIELD(ws_max_handshakes), "0", 0, 100000,
+     "WebSocket: connections still in their HTTP handshake at once (libwebsockets' header "
+     "pool); one more is answered 503 and closed (0 = twice ws_max_clients)"},
+    {"ws_handshake_timeout_s", KEY_INT, FIELD(ws_handshake_timeout_s), "5", 1, 3600,
+     "WebSocket: a connection that has not completed its handshake this long is closed "
+     "(idle and slow connections give their slot back)"},
+    {"ws_max_header_bytes", KEY_INT, FIELD(ws_max_header_bytes), "4096", 512, 65535,
+     "WebSocket: largest handshake request (request line and headers); a larger one is "
+     "refused"},
+    {"ws_max_per_address", KEY_INT, FIELD(ws_max_per_address), "256", 0, 100000,
+     "WebSocket: most connections (open or in handshake) from one IPv4 address or IPv6 /64; "
+     "one more is answered 503 and closed (0 = no cap; behind a proxy every client has the "
+     "proxy's address: raise it to ws_max_clients or set 0)"},
     {"public_stream_url", KEY_STREAM_URL, FIELD(public_stream_url), "", 0, 0,
      "where clients reach the stream, reported by /stream-info and /clips as \"url\": empty = "
      "ws://PAGE_HOST:ws_port/stream; a path such as \"/stream\" = the page's own origin (wss: "

@@ -42,6 +42,10 @@ typedef struct {
     long ws_max_message_bytes;     /* WebSocket: largest client message */
     int ws_idle_timeout_s;         /* WebSocket: close after this long without traffic */
     int ws_max_messages_per_s;     /* WebSocket: client message rate limit */
+    int ws_max_handshakes;         /* WebSocket: connections in their handshake at once; 0 = 2 x ws_max_clients */
+    int ws_handshake_timeout_s;    /* WebSocket: a handshake not complete by then is closed */
+    int ws_max_header_bytes;       /* WebSocket: largest handshake header block */
+    int ws_max_per_address;        /* WebSocket: connections per IPv4 address / IPv6 /64; 0 = no cap */
     int vmc_target_count;
     char vmc_targets[CONFIG_MAX_VMC_TARGETS][256]; /* "HOST:PORT" a stream may mirror to as VMC; none = off */
     char public_stream_url[512];   /* where clients reach the stream: "" = ws://PAGE_HOST:ws_port/stream,

@@ -14,6 +14,11 @@
  * err naming the address and the reason. */
 int listen_socket(const char *bind, int port, bool *ipv6_out, bvhd_error *err);
 
+/* Raise this process's soft limit on open files (RLIMIT_NOFILE) to its
+ * hard limit, so that thousands of idle sockets fit. Returns the soft
+ * limit now in force (RLIM_INFINITY as LONG_MAX), or -1 when unknown. */
+long listen_raise_fd_limit(void);
+
 /* The port a listening socket is bound to, or -1. */
 int listen_port(int fd);
 

@@ -23,6 +23,7 @@
 #include <time.h>
 #include <unistd.h>
 
+#include "server/admission.h"
 #include "server/clients.h"
 #include "server/grid.h"
 #include "server/listen.h"
@@ -86,6 +87,8 @@ struct stream {
     lws_sorted_usec_list_t tick;   /* fires when the first is due */
     bool in_batch;                 /* running due connections: frames go out at once */
     double batch_now;
+    admission *door;               /* per-address and handshake caps (admission.h) */
+    admission_ticket *admitted;    /* accepted, not yet given to its wsi */
 };
 
 static grid_frame *text_new(const char *text, size_t length)
@@ -267,6 +270,7 @@ static int on_established(struct lws *wsi, stream *st, connection *c)
     session_set_grid(&c->protocol, st->grids);
     session_vmc vmc = {&vmc_session_ops, st->cfg->vmc_targets, st->cfg->vmc_target_count};
     session_set_vmc(&c->protocol, &vmc);
+    admission_established(st->door, lws_get_opaque_user_data(wsi));
     long clients = atomic_fetch_add(&st->stats->ws_clients, 1) + 1;
     clients_add(&st->clients, &c->counters);
     if (c->control == NULL)
@@ -365,6 +369,20 @@ static int on_event(struct lws *wsi, enum lws_callback_reasons reason, void *use
     struct lws_context *context = lws_get_context(wsi);
     stream *st = context ? lws_context_user(context) : NULL;
     switch (reason) {
+    case LWS_CALLBACK_FILTER_NETWORK_CONNECTION: { /* accepted: user is its peer and socket */
+        const struct lws_filter_network_conn_args *peer = user;
+        admission_release(st->door, st->admitted); /* accepted, then never instantiated */
+        return admission_admit(st->door, (const struct sockaddr *)&peer->cli_addr,
+                               peer->accept_fd, &st->admitted) ? 1 : 0;
+    }
+    case LWS_CALLBACK_SERVER_NEW_CLIENT_INSTANTIATED: /* the wsi of the one just admitted */
+        lws_set_opaque_user_data(wsi, st->admitted);
+        st->admitted = NULL;
+        return 0;
+    case LWS_CALLBACK_WSI_DESTROY:
+        if (st && lws_get_opaque_user_data(wsi))
+            admission_release(st->door, lws_get_opaque_user_data(wsi));
+        return 0;
     case LWS_CALLBACK_FILTER_PROTOCOL_CONNECTION: {
         char uri[64];
         if (lws_hdr_copy(wsi, uri, sizeof uri, WSI_TOKEN_GET_URI) <= 0 || strcmp(uri, "/stream") != 0)
@@ -431,9 +449,18 @@ int stream_start(const config *cfg, store *clips, metrics *stats, stream **strea
         goto fail;
     }
     close(probe);
-    int idle = cfg->ws_idle_timeout_s;
-    st->retry.secs_since_valid_ping = (uint16_t)(idle / 2 > 0 ? (idle / 2 < 30 ? idle / 2 : 30) : 1);
-    st->retry.secs_since_valid_hangup = (uint16_t)(idle > 0xffff ? 0xffff : idle);
+    admission_sizes sizes;
+    admission_sizes_of(cfg, &sizes);
+    if ((st->door = admission_new(&sizes)) == NULL) {
+        rc = bvhd_error_set(err, BVHD_E_NOMEM, 0, 0, "out of memory");
+        goto fail;
+    }
+    long fds = listen_raise_fd_limit();
+    if (fds >= 0 && fds < sizes.fd_limit + 4096L)
+        fprintf(stderr, "bvhd: warning: %ld open files allowed (ulimit -n); the stream's limits "
+                        "want %d, plus the HTTP connections\n", fds, sizes.fd_limit);
+    st->retry.secs_since_valid_ping = (uint16_t)sizes.ping_s;
+    st->retry.secs_since_valid_hangup = (uint16_t)sizes.hangup_s;
     struct lws_context_creation_info info;
     memset(&info, 0, sizeof info);
     info.port = cfg->ws_port;
@@ -447,8 +474,12 @@ int stream_start(const config *cfg, store *clips, metrics *stats, stream **strea
         info.options |= LWS_SERVER_OPTION_DISABLE_IPV6;
     info.retry_and_idle_policy = &st->retry;
     info.ka_time = 0;
-    info.max_http_header_pool = 64;
-    info.fd_limit_per_thread = (unsigned int)cfg->ws_max_clients + 64;
+    /* a header buffer for every connection admitted to its handshake (admission.c refuses
+     * past that, so none waits for one), held at most ws_handshake_timeout_s */
+    info.max_http_header_pool2 = (unsigned int)sizes.handshakes;
+    info.max_http_header_data = (unsigned short)cfg->ws_max_header_bytes;
+    info.timeout_secs = info.timeout_secs_ah_idle = (unsigned int)cfg->ws_handshake_timeout_s;
+    info.fd_limit_per_thread = (unsigned int)sizes.fd_limit;
     if ((st->context = lws_create_context(&info)) == NULL) {
         rc = bvhd_error_set(err, BVHD_E_IO, 0, 0, "cannot listen for WebSocket on %s port %d",
                             cfg->bind, cfg->ws_port);
@@ -464,6 +495,7 @@ int stream_start(const config *cfg, store *clips, metrics *stats, stream **strea
     *stream_out = st;
     return 0;
 fail:
+    admission_free(st->door);
     clients_fini(&st->clients);
     grid_cache_free(st->grids);
     free(st);
@@ -483,6 +515,8 @@ void stream_stop(stream *st)
     lws_cancel_service(st->context);
     pthread_join(st->thread, NULL);
     lws_context_destroy(st->context); /* closes every connection (LWS_CALLBACK_CLOSED) */
+    admission_release(st->door, st->admitted);
+    admission_free(st->door);
     clients_fini(&st->clients);
     grid_cache_free(st->grids);
     schedule_fini(&st->due);

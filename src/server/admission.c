@@ -1,0 +1,186 @@
+/* admission.c - per-address and handshake caps of the stream port. */
+#include "server/admission.h"
+
+#include <errno.h>
+#include <netinet/in.h>
+#include <stdbool.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <unistd.h>
+
+enum { BUCKETS = 1024, KEY_BYTES = 9 }; /* key: family byte + 8 address bytes */
+
+/* One address (or IPv6 /64) with open connections. */
+typedef struct peer {
+    unsigned char key[KEY_BYTES];
+    int connections;
+    struct peer *next;
+} peer;
+
+struct admission_ticket {
+    peer *from;
+    bool handshaking;
+};
+
+struct admission {
+    admission_sizes sizes;
+    int handshaking;
+    peer *buckets[BUCKETS];
+};
+
+void admission_sizes_of(const config *cfg, admission_sizes *out)
+{
+    int handshakes = cfg->ws_max_handshakes > 0 ? cfg->ws_max_handshakes : 2 * cfg->ws_max_clients;
+    int idle = cfg->ws_idle_timeout_s;
+    *out = (admission_sizes){
+        .handshakes = handshakes,
+        .per_address = cfg->ws_max_per_address,
+        /* every client, every handshake, and lws' own (listener, cancel pipe) */
+        .fd_limit = cfg->ws_max_clients + handshakes + 64,
+        .ping_s = idle / 2 > 0 ? (idle / 2 < 30 ? idle / 2 : 30) : 1,
+        .hangup_s = idle > 0xffff ? 0xffff : idle,
+    };
+}
+
+admission *admission_new(const admission_sizes *sizes)
+{
+    admission *a = calloc(1, sizeof *a);
+    if (a)
+        a->sizes = *sizes;
+    return a;
+}
+
+void admission_free(admission *a)
+{
+    if (a == NULL)
+        return;
+    for (size_t b = 0; b < BUCKETS; b++)
+        for (peer *p = a->buckets[b], *next; p; p = next) {
+            next = p->next;
+            free(p);
+        }
+    free(a);
+}
+
+/* The counting key of an address: IPv4 whole, IPv6 its /64 (IPv4-mapped
+ * IPv6 as IPv4). Returns false for other families. */
+static bool key_of(const struct sockaddr *address, unsigned char key[KEY_BYTES])
+{
+    memset(key, 0, KEY_BYTES);
+    if (address->sa_family == AF_INET) {
+        key[0] = 4;
+        memcpy(key + 1, &((const struct sockaddr_in *)address)->sin_addr, 4);
+        return true;
+    }
+    if (address->sa_family == AF_INET6) {
+        const unsigned char *bytes = ((const struct sockaddr_in6 *)address)->sin6_addr.s6_addr;
+        static const unsigned char mapped[12] = {0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0xff, 0xff};
+        if (memcmp(bytes, mapped, sizeof mapped) == 0) {
+            key[0] = 4;
+            memcpy(key + 1, bytes + 12, 4);
+        } else {
+            key[0] = 6;
+            memcpy(key + 1, bytes, 8);
+        }
+        return true;
+    }
+    return false;
+}
+
+static size_t bucket_of(const unsigned char key[KEY_BYTES])
+{
+    uint32_t h = 2166136261u; /* FNV-1a */
+    for (size_t i = 0; i < KEY_BYTES; i++)
+        h = (h ^ key[i]) * 16777619u;
+    return h % BUCKETS;
+}
+
+/* Write a complete 503 response naming the reason, then stop reading: what
+ * the client already sent is discarded so that closing sends FIN (the 503
+ * arrives) rather than RST. Best effort on a fresh socket, whose send
+ * buffer is empty. */
+static void refuse(int socket_fd, const char *reason)
+{
+    char response[256];
+    int length = snprintf(response, sizeof response,
+                          "HTTP/1.1 503 Service Unavailable\r\nContent-Type: text/plain\r\n"
+                          "Content-Length: %zu\r\nConnection: close\r\nRetry-After: 5\r\n\r\n%s\n",
+                          strlen(reason) + 1, reason);
+    ssize_t written;
+    do
+        written = send(socket_fd, response, (size_t)length, MSG_NOSIGNAL | MSG_DONTWAIT);
+    while (written < 0 && errno == EINTR);
+    shutdown(socket_fd, SHUT_WR);
+    char discard[4096];
+    while (recv(socket_fd, discard, sizeof discard, MSG_DONTWAIT) > 0)
+        ;
+}
+
+int admission_admit(admission *a, const struct sockaddr *address, int socket_fd,
+                    admission_ticket **ticket_out)
+{
+    *ticket_out = NULL;
+    if (a->handshaking >= a->sizes.handshakes) {
+        refuse(socket_fd, "too many connections in their handshake; try again");
+        return -1;
+    }
+    unsigned char key[KEY_BYTES];
+    peer *from = NULL;
+    if (key_of(address, key)) {
+        size_t b = bucket_of(key);
+        for (from = a->buckets[b]; from && memcmp(from->key, key, KEY_BYTES) != 0; from = from->next)
+            ;
+        if (from && a->sizes.per_address > 0 && from->connections >= a->sizes.per_address) {
+            refuse(socket_fd, "too many connections from this address");
+            return -1;
+        }
+        if (from == NULL && (from = calloc(1, sizeof *from)) != NULL) {
+            memcpy(from->key, key, KEY_BYTES);
+            from->next = a->buckets[b];
+            a->buckets[b] = from;
+        }
+    }
+    admission_ticket *t = malloc(sizeof *t);
+    if (t == NULL) {
+        refuse(socket_fd, "out of memory");
+        return -1; /* an empty peer left behind is freed with the table */
+    }
+    if (from)
+        from->connections++;
+    *t = (admission_ticket){.from = from, .handshaking = true};
+    a->handshaking++;
+    *ticket_out = t;
+    return 0;
+}
+
+void admission_established(admission *a, admission_ticket *t)
+{
+    if (t && t->handshaking) {
+        t->handshaking = false;
+        a->handshaking--;
+    }
+}
+
+void admission_release(admission *a, admission_ticket *t)
+{
+    if (t == NULL)
+        return;
+    admission_established(a, t);
+    peer *from = t->from;
+    free(t);
+    if (from == NULL || --from->connections > 0)
+        return;
+    for (peer **link = &a->buckets[bucket_of(from->key)]; *link; link = &(*link)->next)
+        if (*link == from) {
+            *link = from->next;
+            free(from);
+            return;
+        }
+}
+
+int admission_handshaking(const admission *a)
+{
+    return a->handshaking;
+}
