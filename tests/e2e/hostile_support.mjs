@@ -1,0 +1,311 @@
+// hostile_support.mjs - what flood.test.mjs and hostile.test.mjs share: a
+// daemon on a temporary clips directory, a small stream client, pools of
+// idle TCP sockets from chosen loopback addresses, and the checks that a
+// subscribed client still gets its frames on time.
+//
+// Loopback only: Linux routes all of 127.0.0.0/8 to lo, so sockets bound to
+// 127.0.0.2, 127.0.0.3, … reach a daemon on 127.0.0.1 as distinct peer
+// addresses (the daemon caps connections per address). Every socket made
+// here is remembered; closeEverything() (call it from `after`) destroys them.
+import assert from 'node:assert/strict';
+import { copyFileSync, mkdirSync, rmSync, writeFileSync } from 'node:fs';
+import net from 'node:net';
+import path from 'node:path';
+import { setTimeout as sleep } from 'node:timers/promises';
+import { Worker } from 'node:worker_threads';
+import WebSocket from 'ws';
+import { projectRoot, tempDir } from './helpers.mjs';
+import { fetchWithTimeout, startServer, stopAll } from './server.mjs';
+
+const sockets = new Set();
+const pools = new Set(); // idle-pool workers
+const tempDirs = [];
+
+// Start `bvhd serve` over a clips directory holding walk.bvh (30 fps, 120
+// frames) plus `extraClips` ({id: text}), with `config` over {access_log:
+// false}. Returns the startServer() handle plus wsPort.
+export async function startDaemon({ config = {}, extraClips = {} } = {}) {
+  const dir = tempDir('bvhd-hostile-');
+  tempDirs.push(dir);
+  const clipsDir = path.join(dir, 'clips');
+  mkdirSync(clipsDir);
+  copyFileSync(path.join(projectRoot, 'clips', 'walk.bvh'), path.join(clipsDir, 'walk.bvh'));
+  for (const [id, text] of Object.entries(extraClips)) writeFileSync(path.join(clipsDir, `${id}.bvh`), text);
+  const configPath = path.join(dir, 'bvhd.json');
+  writeFileSync(configPath, JSON.stringify({ access_log: false, ...config }));
+  const server = await startServer({
+    args: ['--config', configPath, '--clips', clipsDir, '--port', '0', '--ws-port', '0',
+      '--web', path.join(projectRoot, 'web')],
+    cwd: dir,
+  });
+  const m = server.log().match(/bvhd: streaming on ws:\/\/127\.0\.0\.1:(\d+)\/stream/);
+  assert.ok(m, `no "streaming on" line in:\n${server.log()}`);
+  return { ...server, wsPort: Number(m[1]) };
+}
+
+// Destroy every socket and client made here, kill the daemons, remove the
+// temporary directories.
+export async function closeEverything() {
+  await Promise.all([...pools].map((worker) => worker.terminate()));
+  for (const s of sockets) s.destroy();
+  sockets.clear();
+  await stopAll();
+  for (const dir of tempDirs.splice(0)) rmSync(dir, { recursive: true, force: true });
+}
+
+// Stop a daemon with SIGTERM: exit 0, no sanitizer report.
+export async function stopCleanly(server) {
+  const { code, signal, log } = await server.stop(15000);
+  assert.equal(signal, null, `bvhd died of ${signal}:\n${log}`);
+  assert.equal(code, 0, `bvhd exited ${code}:\n${log}`);
+  assert.doesNotMatch(log, /AddressSanitizer|LeakSanitizer|runtime error:/, log);
+}
+
+export async function metricsText(server) {
+  const response = await fetchWithTimeout(`${server.base}/metrics`);
+  assert.equal(response.status, 200);
+  return response.text();
+}
+
+// Value of the sample `name` (no labels) in Prometheus text, or undefined.
+export function metric(text, name) {
+  const m = new RegExp(`^${name} (\\S+)$`, 'm').exec(text);
+  return m ? Number(m[1]) : undefined;
+}
+
+// ---- raw TCP ---------------------------------------------------------------
+
+// One TCP connection from `localAddress` that sends `data` (if any) and
+// records what comes back. Resolves {socket, closed} once connected;
+// `closed` resolves with {data (latin1 text), error, ms (from connect)}.
+export function rawSocket(port, { localAddress = '127.0.0.1', data } = {}) {
+  return new Promise((resolve, reject) => {
+    const socket = net.connect({ host: '127.0.0.1', port, localAddress });
+    sockets.add(socket);
+    let text = '';
+    let error = null;
+    let connectedAt = 0;
+    const closed = new Promise((done) => {
+      socket.on('close', () => {
+        sockets.delete(socket);
+        done({ data: text, error, ms: performance.now() - connectedAt });
+      });
+    });
+    socket.on('data', (chunk) => { text += chunk.toString('latin1'); });
+    socket.once('connect', () => {
+      connectedAt = performance.now();
+      if (data !== undefined) socket.write(data);
+      resolve({ socket, closed });
+    });
+    socket.on('error', (e) => {
+      error = e.code;
+      if (!connectedAt) reject(e);
+    });
+  });
+}
+
+// Keep `count` idle TCP connections (sending nothing) open to port, spread
+// over `addresses` local addresses, and open a new one each time one is
+// closed (by the server's handshake timeout) until stop(). They run in a
+// worker thread (flood_worker.mjs), as an attacker's own process would, so
+// that this thread's clients are not delayed by the flood's bookkeeping.
+// Resolves once all are connected: {counts(): {open, reopened, refused},
+// stop()}.
+export async function idlePool(port, count, addresses) {
+  const worker = new Worker(new URL('./flood_worker.mjs', import.meta.url),
+    { workerData: { port, count, addresses } });
+  pools.add(worker);
+  let last = { open: 0, reopened: 0, refused: 0 };
+  const waiters = new Set();
+  worker.on('message', (m) => {
+    last = m;
+    for (const w of [...waiters]) w();
+  });
+  const exited = new Promise((resolve) => worker.once('exit', resolve));
+  worker.once('exit', () => pools.delete(worker));
+  const poll = (predicate, ms) => new Promise((resolve) => {
+    const timer = setTimeout(() => { waiters.delete(check); resolve(false); }, ms);
+    const check = () => {
+      if (predicate(last)) { clearTimeout(timer); waiters.delete(check); resolve(true); }
+    };
+    waiters.add(check);
+    check();
+  });
+  const ready = await poll((c) => c.open >= count, 20000);
+  if (!ready) {
+    await worker.terminate();
+    assert.fail(`only ${last.open} of ${count} idle connections open`);
+  }
+  return {
+    counts: () => ({ ...last }),
+    async stop() {
+      worker.postMessage('stop');
+      await Promise.race([exited, sleep(5000).then(() => worker.terminate())]);
+    },
+  };
+}
+
+// ---- a stream client -------------------------------------------------------
+
+export const isFrame = (m) => m.binary !== undefined || m.type === 'frame';
+
+export class StreamClient {
+  constructor(ws) {
+    this.ws = ws;
+    this.messages = [];
+    this.waiters = new Set();
+    this.closeInfo = null;
+    this.closed = new Promise((resolve) => {
+      ws.on('close', (code, reason) => {
+        this.closeInfo = { code, reason: reason.toString() };
+        resolve(this.closeInfo);
+        this.wake();
+      });
+    });
+    ws.on('message', (data, isBinary) => {
+      const at = performance.now();
+      if (isBinary) this.messages.push({ binary: data, at });
+      else if (data.subarray(0, 15).toString('latin1') === '{"type":"frame"') {
+        const head = data.subarray(0, 80).toString('latin1');
+        this.messages.push({ type: 'frame', t: Number(/"t":([-0-9.eE+]+)/.exec(head)[1]), at });
+      } else this.messages.push({ ...JSON.parse(data.toString('utf8')), at });
+      this.wake();
+    });
+    ws.on('error', () => {}); // surfaced through `closed`
+  }
+
+  // Connect from localAddress and resolve once hello arrived: the client,
+  // with helloMs (from the start of the connect). Rejects on refusal
+  // (error.status: the HTTP status, error.body) or after timeoutMs.
+  static open(port, { localAddress = '127.0.0.1', timeoutMs = 5000 } = {}) {
+    const startedAt = performance.now();
+    const ws = new WebSocket(`ws://127.0.0.1:${port}/stream`, 'bvhd.v1', { localAddress });
+    const socketOf = () => ws._socket;
+    const client = new StreamClient(ws);
+    return new Promise((resolve, reject) => {
+      const timer = setTimeout(() => {
+        ws.terminate();
+        reject(new Error(`no hello within ${timeoutMs} ms`));
+      }, timeoutMs);
+      ws.once('unexpected-response', (request, response) => {
+        let body = '';
+        response.on('data', (chunk) => { body += chunk; });
+        response.on('end', () => {
+          clearTimeout(timer);
+          ws.terminate();
+          reject(Object.assign(new Error(`refused with HTTP ${response.statusCode}: ${body}`),
+            { status: response.statusCode, body }));
+        });
+      });
+      ws.once('error', (error) => {
+        clearTimeout(timer);
+        ws.terminate();
+        reject(error);
+      });
+      client.next((m) => m.type === 'hello', { timeoutMs }).then(() => {
+        clearTimeout(timer);
+        sockets.add(socketOf());
+        client.helloMs = performance.now() - startedAt;
+        resolve(client);
+      }, (error) => {
+        clearTimeout(timer);
+        reject(Object.assign(error, { closeInfo: client.closeInfo }));
+      });
+    });
+  }
+
+  wake() {
+    for (const w of [...this.waiters]) w();
+  }
+
+  send(value) {
+    this.ws.send(typeof value === 'string' || Buffer.isBuffer(value) ? value : JSON.stringify(value));
+  }
+
+  // The first message at index >= from matching predicate; rejects when
+  // the connection closes first or after timeoutMs.
+  next(predicate, { from = 0, timeoutMs = 3000 } = {}) {
+    return new Promise((resolve, reject) => {
+      let index = from;
+      const check = () => {
+        for (; index < this.messages.length; index++) {
+          if (predicate(this.messages[index])) {
+            done();
+            resolve(this.messages[index]);
+            return;
+          }
+        }
+        if (this.closeInfo) {
+          done();
+          reject(new Error(`connection closed (${JSON.stringify(this.closeInfo)}) before the message`));
+        }
+      };
+      const timer = setTimeout(() => {
+        done();
+        reject(new Error(`no matching message within ${timeoutMs} ms`));
+      }, timeoutMs);
+      const done = () => {
+        clearTimeout(timer);
+        this.waiters.delete(check);
+      };
+      this.waiters.add(check);
+      check();
+    });
+  }
+
+  // Subscribe at speed 1 from clip time 0; resolves with the reply.
+  async subscribe(fields) {
+    const from = this.messages.length;
+    this.send({ type: 'subscribe', ...fields });
+    const reply = await this.next((m) => !isFrame(m), { from, timeoutMs: 5000 });
+    assert.equal(reply.type, 'subscribed', JSON.stringify(reply));
+    return reply;
+  }
+
+  // Resolves with {code, reason} once the server closes, or rejects after ms.
+  closedWithin(ms) {
+    return Promise.race([
+      this.closed,
+      sleep(ms).then(() => { throw new Error(`the connection is still open after ${ms} ms`); }),
+    ]);
+  }
+
+  close() {
+    this.ws.terminate();
+  }
+}
+
+// A client subscribed to walk (30 fps, a 4 s loop); watch(ms) collects its
+// frames for ms and checks they came on time: at least 90% of the frames
+// due, and 90% of those within `lateMs` of when they were due (arrival of
+// the first frame of the window + clip time elapsed). Returns the figures.
+export async function subscribedObserver(port) {
+  const client = await StreamClient.open(port);
+  await client.subscribe({ clip: 'walk', loop: true });
+  await client.next(isFrame, { from: 0, timeoutMs: 3000 });
+  return {
+    client,
+    async watch(ms, { lateMs = 100 } = {}) {
+      const from = client.messages.length;
+      await sleep(ms);
+      const frames = client.messages.slice(from).filter(isFrame);
+      assert.ok(frames.length > 0, 'the subscribed client got no frame at all');
+      // clip time runs with the wall clock: unwrap the 4 s loop
+      let base = 0;
+      const times = frames.map((f, i) => {
+        if (i > 0 && f.t + base < frames[i - 1].unwrapped - 1) base += 4;
+        f.unwrapped = f.t + base;
+        return f.unwrapped;
+      });
+      const first = frames[0];
+      const lateness = frames.map((f, i) => f.at - first.at - (times[i] - times[0]) * 1000);
+      const onTime = lateness.filter((l) => l < lateMs).length;
+      const due = Math.floor((ms / 1000) * 30);
+      const figures = { due, got: frames.length, onTime, worstLateMs: Math.round(Math.max(...lateness)) };
+      assert.ok(frames.length >= 0.9 * due, `frames: ${JSON.stringify(figures)}`);
+      assert.ok(onTime >= 0.9 * frames.length, `frames late: ${JSON.stringify(figures)}`);
+      assert.equal(client.closeInfo, null, 'the subscribed client was closed');
+      return figures;
+    },
+  };
+}
