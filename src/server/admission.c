@@ -10,6 +10,8 @@
 #include <string.h>
 #include <unistd.h>
 
+#include "server/listen.h"
+
 enum { BUCKETS = 1024, KEY_BYTES = 9 }; /* key: family byte + 8 address bytes */
 
 /* One address (or IPv6 /64) with open connections. */
@@ -26,6 +28,7 @@ struct admission_ticket {
 
 struct admission {
     admission_sizes sizes;
+    admission_ticket *unclaimed;  /* admitted, not yet claimed */
     int handshaking;
     peer *buckets[BUCKETS];
 };
@@ -44,18 +47,40 @@ void admission_sizes_of(const config *cfg, admission_sizes *out)
     };
 }
 
-admission *admission_new(const admission_sizes *sizes)
+void admission_raise_fd_limit(const admission_sizes *sizes)
+{
+    /* the HTTP server takes up to 4096 connections (http.c) */
+    long files = listen_raise_fd_limit();
+    if (files >= 0 && files < sizes->fd_limit + 4096L + 64)
+        fprintf(stderr, "bvhd: warning: %ld open files allowed (ulimit -n); the stream's limits "
+                        "want %d, plus up to 4096 HTTP connections\n", files, sizes->fd_limit);
+}
+
+admission *admission_new(const config *cfg)
 {
     admission *a = calloc(1, sizeof *a);
     if (a)
-        a->sizes = *sizes;
+        admission_sizes_of(cfg, &a->sizes);
     return a;
+}
+
+const admission_sizes *admission_sizes_get(const admission *a)
+{
+    return &a->sizes;
+}
+
+admission_ticket *admission_claim(admission *a)
+{
+    admission_ticket *t = a->unclaimed;
+    a->unclaimed = NULL;
+    return t;
 }
 
 void admission_free(admission *a)
 {
     if (a == NULL)
         return;
+    admission_release(a, admission_claim(a));
     for (size_t b = 0; b < BUCKETS; b++)
         for (peer *p = a->buckets[b], *next; p; p = next) {
             next = p->next;
@@ -118,10 +143,9 @@ static void refuse(int socket_fd, const char *reason)
         ;
 }
 
-int admission_admit(admission *a, const struct sockaddr *address, int socket_fd,
-                    admission_ticket **ticket_out)
+int admission_admit(admission *a, const struct sockaddr *address, int socket_fd)
 {
-    *ticket_out = NULL;
+    admission_release(a, admission_claim(a));
     if (a->handshaking >= a->sizes.handshakes) {
         refuse(socket_fd, "too many connections in their handshake; try again");
         return -1;
@@ -151,7 +175,7 @@ int admission_admit(admission *a, const struct sockaddr *address, int socket_fd,
         from->connections++;
     *t = (admission_ticket){.from = from, .handshaking = true};
     a->handshaking++;
-    *ticket_out = t;
+    a->unclaimed = t;
     return 0;
 }
 

@@ -27,22 +27,34 @@ typedef struct {
 
 void admission_sizes_of(const config *cfg, admission_sizes *out);
 
+/* Raise the open-file limit (listen_raise_fd_limit) and warn on stderr when
+ * it is still below what `sizes` and the HTTP server may use at once. */
+void admission_raise_fd_limit(const admission_sizes *sizes);
+
 typedef struct admission admission;
 /* One admitted connection: the caller keeps it with the connection and
  * hands it back to admission_established() and admission_release(). */
 typedef struct admission_ticket admission_ticket;
 
-/* A new table with the limits of `sizes`, or NULL when out of memory. */
-admission *admission_new(const admission_sizes *sizes);
-/* Free the table; tickets still out must not be used afterwards. */
+/* A new table with the limits of cfg (admission_sizes_of), or NULL when
+ * out of memory. */
+admission *admission_new(const config *cfg);
+/* Free the table (and an unclaimed ticket); tickets still out must not be
+ * used afterwards. */
 void admission_free(admission *a);
+/* The sizes the table was made with. */
+const admission_sizes *admission_sizes_get(const admission *a);
 
 /* Decide on a connection just accepted on `socket_fd` from `peer`. On yes
- * returns 0 and *ticket_out (owned by the table). On no returns -1: the
+ * returns 0: its ticket waits for admission_claim(). On no returns -1: the
  * reason has been written to the socket as an HTTP 503 (best effort; the
- * caller closes it) and *ticket_out is NULL. */
-int admission_admit(admission *a, const struct sockaddr *peer, int socket_fd,
-                    admission_ticket **ticket_out);
+ * caller closes it). A ticket admitted earlier and never claimed (its
+ * connection failed before it had one) is released first. */
+int admission_admit(admission *a, const struct sockaddr *peer, int socket_fd);
+
+/* The ticket of the connection admitted last (NULL when none waits); the
+ * caller keeps it with that connection. */
+admission_ticket *admission_claim(admission *a);
 
 /* The connection of `ticket` finished its WebSocket handshake: it no
  * longer counts against the handshake cap. NULL is ignored. */

@@ -8,8 +8,8 @@
  * written before it, and its place in the schedule: one libwebsockets timer
  * serves every connection from a heap ordered by due time, and a frame due
  * in a batch is written at once when nothing waits before it (no round trip
- * through poll). Everything except stream_client_metrics() and
- * stream_stop() runs on the service thread.
+ * through poll). Who may connect at all is admission.c's. Everything except
+ * stream_client_metrics() and stream_stop() runs on the service thread.
  */
 #include "server/stream.h"
 
@@ -27,6 +27,7 @@
 #include "server/clients.h"
 #include "server/grid.h"
 #include "server/listen.h"
+#include "server/outbox.h"
 #include "server/schedule.h"
 #include "server/session.h"
 #include "server/vmc.h"
@@ -60,8 +61,7 @@ typedef struct connection {
 
     /* messages, each with LWS_PRE headroom (grid.h), each a reference */
     grid_frame *pending;          /* the one frame waiting to be written */
-    grid_frame **control;         /* ring of control messages, control_capacity slots */
-    int control_head, control_count, control_capacity;
+    outbox control;               /* control messages, written before the frame */
     grid_frame *after_frame;      /* sent once the waiting frame is written ("end") */
     bool not_reading;             /* the control ring overflowed: close */
 
@@ -88,18 +88,7 @@ struct stream {
     bool in_batch;                 /* running due connections: frames go out at once */
     double batch_now;
     admission *door;               /* per-address and handshake caps (admission.h) */
-    admission_ticket *admitted;    /* accepted, not yet given to its wsi */
 };
-
-static grid_frame *text_new(const char *text, size_t length)
-{
-    grid_frame *f = grid_frame_new(length);
-    if (f) {
-        memcpy(f->bytes, text, length);
-        f->length = length;
-    }
-    return f;
-}
 
 /* ---- the session's io: what session.c asks of the connection ---------- */
 
@@ -108,13 +97,8 @@ static grid_frame *text_new(const char *text, size_t length)
  * messages are never dropped while it stays open). */
 static void push_control(connection *c, grid_frame *m)
 {
-    if (c->control_count == c->control_capacity || m == NULL) {
-        grid_frame_release(m);
+    if (!outbox_push(&c->control, m))
         c->not_reading = true;
-    } else {
-        c->control[(c->control_head + c->control_count) % c->control_capacity] = m;
-        c->control_count++;
-    }
     lws_callback_on_writable(c->wsi);
 }
 
@@ -131,9 +115,9 @@ static void io_send_control(void *cls, const char *text, size_t length, bool aft
 {
     connection *c = cls;
     if (after_frame && c->pending && c->after_frame == NULL)
-        c->after_frame = text_new(text, length);
+        c->after_frame = outbox_text_new(text, length);
     else
-        push_control(c, text_new(text, length));
+        push_control(c, outbox_text_new(text, length));
 }
 
 static void drop_pending(connection *c)
@@ -166,7 +150,7 @@ static void io_send_frame(void *cls, grid_frame *frame)
      * waited for it ("end") goes first */
     drop_pending(c);
     release_after_frame(c);
-    if (c->owner->in_batch && c->control_count == 0 && !c->not_reading &&
+    if (c->owner->in_batch && c->control.count == 0 && !c->not_reading &&
         !lws_partial_buffered(c->wsi)) {
         /* nothing waits before it: write now (libwebsockets keeps what the
          * socket does not take, and then this branch waits for it) */
@@ -263,8 +247,7 @@ static int on_established(struct lws *wsi, stream *st, connection *c)
     c->due = (schedule_item)SCHEDULE_ITEM_INIT;
     /* room for a second's worth of replies at the message rate limit:
      * only a client that sends and never reads fills it */
-    c->control_capacity = st->cfg->ws_max_messages_per_s + 16;
-    c->control = calloc((size_t)c->control_capacity, sizeof *c->control);
+    bool ring = outbox_init(&c->control, st->cfg->ws_max_messages_per_s + 16);
     session_io io = {c, io_send_control, io_send_frame, io_schedule, io_dropped, io_ended};
     session_init(&c->protocol, st->clips, st->cfg->json_precision, &io);
     session_set_grid(&c->protocol, st->grids);
@@ -273,7 +256,7 @@ static int on_established(struct lws *wsi, stream *st, connection *c)
     admission_established(st->door, lws_get_opaque_user_data(wsi));
     long clients = atomic_fetch_add(&st->stats->ws_clients, 1) + 1;
     clients_add(&st->clients, &c->counters);
-    if (c->control == NULL)
+    if (!ring)
         return close_with(wsi, LWS_CLOSE_STATUS_UNEXPECTED_CONDITION, "out of memory");
     if (clients > st->cfg->ws_max_clients)
         return close_with(wsi, LWS_CLOSE_STATUS_POLICY_VIOLATION, "too many clients");
@@ -320,24 +303,22 @@ static int on_writeable(struct lws *wsi, connection *c)
         lws_callback_on_writable(wsi);
         return 0;
     }
-    grid_frame **slot = c->control_count ? &c->control[c->control_head]
-                        : c->pending     ? &c->pending
-                                         : &c->after_frame;
-    grid_frame *m = *slot;
+    grid_frame **slot = c->pending ? &c->pending : &c->after_frame;
+    grid_frame *m = c->control.count ? outbox_front(&c->control) : *slot;
     if (m == NULL)
         return 0;
-    if (slot == &c->pending)
+    if (m == c->pending && !c->control.count)
         count_sent(c); /* before the write: the client may read it before we return */
     if (lws_write(wsi, m->bytes, m->length, m->binary ? LWS_WRITE_BINARY : LWS_WRITE_TEXT) <
         (int)m->length)
         return -1;
-    grid_frame_release(m);
-    *slot = NULL;
-    if (c->control_count && slot == &c->control[c->control_head]) {
-        c->control_head = (c->control_head + 1) % c->control_capacity;
-        c->control_count--;
+    if (c->control.count) {
+        outbox_pop(&c->control);
+    } else {
+        grid_frame_release(m);
+        *slot = NULL;
     }
-    if (c->control_count || c->pending || c->after_frame)
+    if (c->control.count || c->pending || c->after_frame)
         lws_callback_on_writable(wsi);
     return 0;
 }
@@ -350,12 +331,7 @@ static void on_closed(stream *st, connection *c)
     atomic_fetch_sub(&st->stats->ws_clients, 1);
     session_fini(&c->protocol);
     schedule_remove(&st->due, &c->due);
-    while (c->control_count) {
-        grid_frame_release(c->control[c->control_head]);
-        c->control_head = (c->control_head + 1) % c->control_capacity;
-        c->control_count--;
-    }
-    free(c->control);
+    outbox_fini(&c->control);
     grid_frame_release(c->pending);
     grid_frame_release(c->after_frame);
     free(c->rx);
@@ -371,16 +347,14 @@ static int on_event(struct lws *wsi, enum lws_callback_reasons reason, void *use
     switch (reason) {
     case LWS_CALLBACK_FILTER_NETWORK_CONNECTION: { /* accepted: user is its peer and socket */
         const struct lws_filter_network_conn_args *peer = user;
-        admission_release(st->door, st->admitted); /* accepted, then never instantiated */
         return admission_admit(st->door, (const struct sockaddr *)&peer->cli_addr,
-                               peer->accept_fd, &st->admitted) ? 1 : 0;
+                               peer->accept_fd) ? 1 : 0;
     }
     case LWS_CALLBACK_SERVER_NEW_CLIENT_INSTANTIATED: /* the wsi of the one just admitted */
-        lws_set_opaque_user_data(wsi, st->admitted);
-        st->admitted = NULL;
+        lws_set_opaque_user_data(wsi, admission_claim(st->door));
         return 0;
-    case LWS_CALLBACK_WSI_DESTROY:
-        if (st && lws_get_opaque_user_data(wsi))
+    case LWS_CALLBACK_WSI_DESTROY: /* every wsi; an admitted one has its ticket */
+        if (st)
             admission_release(st->door, lws_get_opaque_user_data(wsi));
         return 0;
     case LWS_CALLBACK_FILTER_PROTOCOL_CONNECTION: {
@@ -449,18 +423,14 @@ int stream_start(const config *cfg, store *clips, metrics *stats, stream **strea
         goto fail;
     }
     close(probe);
-    admission_sizes sizes;
-    admission_sizes_of(cfg, &sizes);
-    if ((st->door = admission_new(&sizes)) == NULL) {
+    if ((st->door = admission_new(cfg)) == NULL) {
         rc = bvhd_error_set(err, BVHD_E_NOMEM, 0, 0, "out of memory");
         goto fail;
     }
-    long fds = listen_raise_fd_limit();
-    if (fds >= 0 && fds < sizes.fd_limit + 4096L)
-        fprintf(stderr, "bvhd: warning: %ld open files allowed (ulimit -n); the stream's limits "
-                        "want %d, plus the HTTP connections\n", fds, sizes.fd_limit);
-    st->retry.secs_since_valid_ping = (uint16_t)sizes.ping_s;
-    st->retry.secs_since_valid_hangup = (uint16_t)sizes.hangup_s;
+    const admission_sizes *sizes = admission_sizes_get(st->door);
+    admission_raise_fd_limit(sizes);
+    st->retry.secs_since_valid_ping = (uint16_t)sizes->ping_s;
+    st->retry.secs_since_valid_hangup = (uint16_t)sizes->hangup_s;
     struct lws_context_creation_info info;
     memset(&info, 0, sizeof info);
     info.port = cfg->ws_port;
@@ -476,10 +446,10 @@ int stream_start(const config *cfg, store *clips, metrics *stats, stream **strea
     info.ka_time = 0;
     /* a header buffer for every connection admitted to its handshake (admission.c refuses
      * past that, so none waits for one), held at most ws_handshake_timeout_s */
-    info.max_http_header_pool2 = (unsigned int)sizes.handshakes;
+    info.max_http_header_pool2 = (unsigned int)sizes->handshakes;
     info.max_http_header_data = (unsigned short)cfg->ws_max_header_bytes;
     info.timeout_secs = info.timeout_secs_ah_idle = (unsigned int)cfg->ws_handshake_timeout_s;
-    info.fd_limit_per_thread = (unsigned int)sizes.fd_limit;
+    info.fd_limit_per_thread = (unsigned int)sizes->fd_limit;
     if ((st->context = lws_create_context(&info)) == NULL) {
         rc = bvhd_error_set(err, BVHD_E_IO, 0, 0, "cannot listen for WebSocket on %s port %d",
                             cfg->bind, cfg->ws_port);
@@ -515,7 +485,6 @@ void stream_stop(stream *st)
     lws_cancel_service(st->context);
     pthread_join(st->thread, NULL);
     lws_context_destroy(st->context); /* closes every connection (LWS_CALLBACK_CLOSED) */
-    admission_release(st->door, st->admitted);
     admission_free(st->door);
     clients_fini(&st->clients);
     grid_cache_free(st->grids);
