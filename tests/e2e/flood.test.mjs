@@ -37,6 +37,7 @@ describe('the stream port under connection floods (default limits)', () => {
       // a short handshake timeout, so the flood is cut and re-opened during the test
       const server = await startDaemon({ config: { ws_handshake_timeout_s: 2 } });
       const observer = await subscribedObserver(server.wsPort);
+      const quiet = await observer.watch(3000);
       // 8 addresses × 125: under the per-address cap (256), as a spread-out attacker would be
       const pool = await idlePool(server.wsPort, 1000, floodAddresses(8));
       await sleep(300); // the server accepts the last of them
@@ -49,14 +50,14 @@ describe('the stream port under connection floods (default limits)', () => {
         client.close();
         await sleep(700);
       }
-      const figures = await watched;
+      const figures = observer.onTime(await watched, quiet);
       await sleep(Math.max(0, 2600 - 3 * 700)); // past one handshake timeout
       const { reopened, refused } = pool.counts();
       await pool.stop();
       assert.ok(hellos.every((ms) => ms < 1000), `hello after ${hellos.join(', ')} ms beside 1000 idle connections`);
       assert.ok(reopened >= 500, `only ${reopened} idle connections were cut by the handshake timeout and re-opened`);
       assert.equal(refused, 0, 'idle connections under every limit were refused');
-      console.log(`# 1000 idle: hello after ${hellos.join(', ')} ms; observer ${JSON.stringify(figures)}; ${reopened} cut and re-opened`);
+      console.log(`# 1000 idle: hello after ${hellos.join(', ')} ms; observer ${JSON.stringify(figures)} (quiet ${JSON.stringify(quiet)}); ${reopened} cut and re-opened`);
       observer.client.close();
       await stopCleanly(server);
     });
