@@ -136,8 +136,8 @@ dtoa-long: test-deps $(BUILD)/san/tests/api/test_dtoa
 RACE_TEST = BVHD_RACE=1 BVHD_BIN=$(abspath $(BUILD)/san/bvhd) \
 	    BVHD_TSAN_BIN=$(abspath $(BUILD)/tsan/bvhd) node --test tests/e2e/race.test.mjs
 
-e2e-test: test-deps $(BUILD)/san/bvhd $(BUILD)/tsan/bvhd
-	BVHD_BIN=$(abspath $(BUILD)/san/bvhd) node --test tests/e2e/
+e2e-test: test-deps $(BUILD)/san/bvhd $(BUILD)/tsan/bvhd $(BUILD)/bvhd
+	BVHD_BIN=$(abspath $(BUILD)/san/bvhd) BVHD_RELEASE_BIN=$(abspath $(BUILD)/bvhd) node --test tests/e2e/
 	$(RACE_TEST)
 
 race-test: test-deps $(BUILD)/san/bvhd $(BUILD)/tsan/bvhd

@@ -43,7 +43,9 @@
       "over a configured limit: max_joints, max_depth, max_frames_per_request")                 \
     X(API_E_IO, "io", 500, "a clip could not be written to or removed from clips_dir")          \
     X(API_E_INTERNAL, "internal", 500, "a bug: should never reach a user")                      \
-    X(API_E_NO_MEMORY, "no_memory", 503, "out of memory")
+    X(API_E_NO_MEMORY, "no_memory", 503, "out of memory")                                       \
+    X(API_E_NO_SPACE, "insufficient_storage", 507,                                              \
+      "clips_dir's file system is full, or a file size limit was reached; the old clip stays")
 
 typedef enum {
 #define API_CODE_ENUM(id, name, status, meaning) id,

@@ -128,6 +128,9 @@ int cmd_serve(int argc, char **argv)
     sigaddset(&stop_signals, SIGHUP);
     pthread_sigmask(SIG_BLOCK, &stop_signals, NULL);
     signal(SIGPIPE, SIG_IGN);
+    /* a write past RLIMIT_FSIZE fails with EFBIG (507 for an upload)
+     * instead of killing the daemon */
+    signal(SIGXFSZ, SIG_IGN);
 
     metrics stats;
     metrics_init(&stats);

@@ -259,7 +259,7 @@ static bool valid_new_id(const char *id, http_response *response)
 /* Store a new clip under `id`: `text` (its BVH, `length` bytes) written to
  * clips_dir atomically, then the clip (taken: freed here on failure)
  * published, replacing any clip of that id; answers created with its info
- * object, or io / no_memory. `how` names the act in the log ("uploaded"). */
+ * object, or insufficient_storage / io / no_memory. `how` names the act in the log ("uploaded"). */
 static void store_clip(const handler_context *ctx, const char *id, bvh_clip *clip,
                        const char *text, size_t length, const char *how,
                        http_response *response)
@@ -292,7 +292,10 @@ static void store_clip(const handler_context *ctx, const char *id, bvh_clip *cli
         store_entry_release(entry);
         json_decref(info);
         fprintf(stderr, "bvhd: writing %s failed: %s\n", path, strerror(saved_errno));
-        http_fail(response, API_E_IO, "could not store the clip: %s", strerror(saved_errno));
+        bool full = saved_errno == ENOSPC || saved_errno == EDQUOT || saved_errno == EFBIG;
+        http_fail(response, full ? API_E_NO_SPACE : API_E_IO,
+                  "could not store the clip: %s (the clip served under this id, if any, stays)",
+                  strerror(saved_errno));
         return;
     }
     if (published) {

@@ -6,6 +6,7 @@
  */
 #include "server/library.h"
 
+#include <ctype.h>
 #include <dirent.h>
 #include <errno.h>
 #include <limits.h>
@@ -15,6 +16,7 @@
 #include <string.h>
 #include <sys/stat.h>
 #include <time.h>
+#include <unistd.h>
 
 library_time library_now(void)
 {
@@ -364,6 +366,30 @@ void library_look_due(library *lib, library_time now)
  * the whole directory
  * ====================================================================== */
 
+/* A temporary of files_write_atomic (".ID.bvh.XXXXXX", server/files.h)
+ * untouched for LIBRARY_STALE_TEMPORARY_S: its writer died before its
+ * rename (a live writer's is seconds old: it may be another replica's).
+ * Removed, and said so; never loaded either way (it starts with '.'). */
+enum { LIBRARY_STALE_TEMPORARY_S = 60 };
+static void remove_if_stale_temporary(const char *dir_path, const char *name, library_time now)
+{
+    size_t n = strlen(name);
+    if (n < 13 || name[0] != '.' || name[n - 7] != '.' || strncmp(name + n - 11, ".bvh", 4))
+        return;
+    for (size_t i = n - 6; i < n; i++)
+        if (!isalnum((unsigned char)name[i]))
+            return;
+    char path[PATH_MAX];
+    struct stat st;
+    if (snprintf(path, sizeof path, "%s/%s", dir_path, name) >= (int)sizeof path ||
+        lstat(path, &st) || !S_ISREG(st.st_mode) ||
+        now.wall_s - (double)st.st_mtim.tv_sec < LIBRARY_STALE_TEMPORARY_S)
+        return;
+    if (unlink(path) == 0)
+        fprintf(stderr, "bvhd: removed a stale temporary %s (a writer died before its rename)\n",
+                path);
+}
+
 static int compare_names(const void *a, const void *b)
 {
     return strcmp(*(char *const *)a, *(char *const *)b);
@@ -387,6 +413,7 @@ int library_scan(library *lib, library_time now, bool initial)
     bool complete = true; /* every name listed: only then may absent clips be removed */
     struct dirent *item;
     while ((item = readdir(dir)) != NULL) {
+        remove_if_stale_temporary(dir_path, item->d_name, now);
         if (!is_clip_name(item->d_name))
             continue;
         if (count == capacity) {

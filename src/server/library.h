@@ -100,7 +100,9 @@ pthread_mutex_t *library_writer_lock(library *lib);
 /* Look at every "*.bvh" of the directory, and remove the clips whose file
  * is gone. `initial`: the start of the daemon: every file loads at the
  * first look, and each load is logged with a summary line (loaded: joints,
- * frames, ms; or refused: "file:line: message"). Returns the number of
+ * frames, ms; or refused: "file:line: message"). Temporaries of
+ * files_write_atomic (".ID.bvh.XXXXXX") untouched for 60 s are removed (a
+ * writer died before its rename). Returns the number of
  * clips served, or -1 when the directory cannot be read (logged). */
 int library_scan(library *lib, library_time now, bool initial);
 
