@@ -6,7 +6,7 @@
 #        tools/deps.sh test     all of that, plus what `make test` needs:
 #                               cmocka, oscdump (liblo-tools), node and npm,
 #                               the npm packages of package-lock.json,
-#                               chromium, nginx, openssl,
+#                               chromium, nginx, openssl, wrk,
 #                               curl, systemd-analyze, git, ca-certificates
 #
 # Every check is local (a program on PATH, a pkg-config module, a file), so
@@ -60,6 +60,7 @@ if [ "$group" = test ]; then
     have npm || add npm
     [ -x "${CHROMIUM:-/usr/bin/chromium}" ] || add chromium
     have_sbin nginx || add nginx
+    have wrk || add wrk
     have openssl || add openssl
     have curl || add curl
     have systemd-analyze || add systemd
