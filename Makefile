@@ -286,12 +286,12 @@ uninstall: $(BUILD)/inst/bvhd.json
 # found is kept in tests/data/fuzz/NAME/ and replayed, with the seeds, by
 # tests/api/test_fuzz_replay.c under make unit-test (gcc, ASan + UBSan).
 #   make fuzz         each harness for FUZZ_SECONDS (60)
-#   make fuzz-smoke   each for FUZZ_SMOKE_SECONDS (12): part of make test
+#   make fuzz-smoke   each for FUZZ_SMOKE_SECONDS (12; 30 under CI=true): part of make test
 # The objects are built with -Wall -Wextra but without -Werror: clang's
 # warnings differ from gcc's, and the gcc build already enforces them.
 FUZZ_CC      ?= clang
 FUZZ_SECONDS ?= 60
-FUZZ_SMOKE_SECONDS ?= 12
+FUZZ_SMOKE_SECONDS ?= $(if $(filter true,$(CI)),30,12)
 FUZZ_NAMES   := bvh_parse request config keyframes session
 FUZZ_CFLAGS  := -std=c11 -D_POSIX_C_SOURCE=200809L -D_DEFAULT_SOURCE -Wall -Wextra \
                 -g -O1 -fno-omit-frame-pointer -fsanitize=address,undefined \
