@@ -150,10 +150,25 @@ describe('the viewer at 1400×900 and 390×844 on real rigs', { skip, timeout: 4
   // Pause, turn IK on, drag the hand's handle a little, give CCD a budget
   // that converges on every frame, play two seconds: the end joint stays
   // within tolerance of the target, which travels with the body root.
-  const walkingHand = async (page) => {
+  // humanLimits false: the Bandai arm under human limits cannot hold a target
+  // fixed beside the hips on every frame of its swing (CCD ends 1-2.6 units off on
+  // some frames whatever the budget), so that case tests the travelling frame alone
+  const walkingHand = async (page, { humanLimits = true } = {}) => {
     await page.keyboard.press('Space');
     await page.waitForFunction(() => !window.bvhd.state.transport.playing);
+    // a fixed frame, so the drag starts from the same arm pose every run (a frame
+    // where the arm is stretched leaves a dragged target out of its reach)
+    await page.fill('#frame-input', '100');
+    await page.press('#frame-input', 'Enter');
+    await page.waitForFunction(() => window.bvhd.state.drawn.frame === 100);
     await page.check('#ik-enabled');
+    if (!humanLimits) await page.uncheck('#ik-limits');
+    // a budget that lets CCD converge on every frame of the walk, set before the
+    // drag: at the default 20 CCD may end short of a target the drag happens to
+    // leave (deterministic, but the drag's end point depends on the projection)
+    await page.fill('#ik-max-iterations', '200');
+    await page.press('#ik-max-iterations', 'Enter');
+    await page.waitForFunction(() => window.bvhd.state.ik.maxIterations === 200);
     await page.waitForFunction(() => window.bvhd.handle() && window.bvhd.state.ik.target);
     const handle = await page.evaluate(() => window.bvhd.project(window.bvhd.handle().center));
     await page.mouse.move(handle.x, handle.y);
@@ -163,14 +178,15 @@ describe('the viewer at 1400×900 and 390×844 on real rigs', { skip, timeout: 4
       await page.waitForTimeout(25);
     }
     await page.mouse.up();
-    await page.waitForFunction(() => {
-      const ik = window.bvhd.state.ik;
-      return !ik.dragging && ik.reached === true && ik.distance < ik.tolerance && ik.trace.length > 0;
-    }, null, { timeout: 20000 }); // the ASan daemon on a loaded machine answers slowly
-    // a budget that lets CCD converge on every frame of the walk
-    await page.fill('#ik-max-iterations', '200');
-    await page.press('#ik-max-iterations', 'Enter');
-    await page.waitForFunction(() => window.bvhd.state.ik.maxIterations === 200);
+    try {
+      await page.waitForFunction(() => {
+        const ik = window.bvhd.state.ik;
+        return !ik.dragging && ik.reached === true && ik.distance < ik.tolerance && ik.trace.length > 0;
+      }, null, { timeout: 20000 }); // the ASan daemon on a loaded machine answers slowly
+    } catch (e) {
+      const ik = await page.evaluate(() => { const k = window.bvhd.state.ik; return JSON.stringify({ dragging: k.dragging, reached: k.reached, distance: k.distance, tolerance: k.tolerance, trace: k.trace && k.trace.length, error: k.error, message: k.message, target: k.target, start: k.start, end: k.end, maxIterations: k.maxIterations }); });
+      throw new Error(`${e.message}; ik state ${ik}`);
+    }
     const sentBefore = await page.evaluate(() => window.bvhd.state.ik.requestsSent);
     await page.click('#play');
     await page.waitForFunction(() => window.bvhd.state.transport.playing);
@@ -197,7 +213,7 @@ describe('the viewer at 1400×900 and 390×844 on real rigs', { skip, timeout: 4
     const page = await open(SIZES[0], `clip=${BANDAI}`);
     try {
       assert.equal(await page.evaluate(() => window.bvhd.state.clip.names[window.bvhd.state.clip.follow]), 'Hips');
-      await walkingHand(page);
+      await walkingHand(page, { humanLimits: false });
       await page.screenshot({ path: path.join(shots, 'layout-desktop-bandai-ik.png') });
     } finally {
       await page.close();
