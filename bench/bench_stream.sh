@@ -4,7 +4,7 @@
 #   bench/bench_stream.sh [BVHD_BINARY]        (default build/bvhd)
 #
 # Builds nothing. Starts `BVHD_BINARY serve` on the project's clips/ (access
-# log off, ws_max_clients raised, loopback, free ports) from a temporary
+# log off, ws_max_clients raised, no per-address cap (every load connection is 127.0.0.1), loopback, free ports) from a temporary
 # config, runs a load client against it (N concurrent 60 fps streams of
 # walk, JSON then binary, growing N until under 99 % of frames arrive on
 # time), and stops the daemon. The load client is build/bench/
@@ -76,7 +76,8 @@ cat >"$tmp/bvhd.json" <<JSON
   "clips_dir": "$root/clips",
   "web_dir": "$tmp",
   "access_log": false,
-  "ws_max_clients": 8000
+  "ws_max_clients": 8000,
+  "ws_max_per_address": 0
 }
 JSON
 
