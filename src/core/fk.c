@@ -5,6 +5,25 @@
 #include "fk_block.h"
 #include "quat.h"
 
+/* One FK step: joint j's global position and orientation from its local
+ * rotation r and translation l and its parent's (already computed) ones. */
+static inline void fk_joint(int parent, int j, const double *r, const double *l,
+                            double *positions, double *orientations)
+{
+    double *p = positions + 3 * j;
+    double *q = orientations + 4 * j;
+    if (parent < 0) {
+        vec3_copy(p, l);
+        quat_copy(q, r);
+    } else {
+        const double *parent_q = orientations + 4 * parent;
+        double rotated[3];
+        quat_rotate(rotated, parent_q, l);
+        vec3_add(p, positions + 3 * parent, rotated);
+        quat_mul(q, parent_q, r);
+    }
+}
+
 void fk_pose(const bvh_clip *clip, const double *local_rotations,
              const double *local_translations, double *positions, double *orientations)
 {
@@ -12,19 +31,7 @@ void fk_pose(const bvh_clip *clip, const double *local_rotations,
     for (int j = 0; j < clip->joint_count; j++) {
         const double *r = local_rotations + 4 * j;
         const double *l = local_translations + 3 * j;
-        double *p = positions + 3 * j;
-        double *q = orientations + 4 * j;
-        int parent = joints[j].parent;
-        if (parent < 0) {
-            vec3_copy(p, l);
-            quat_copy(q, r);
-        } else {
-            const double *parent_q = orientations + 4 * parent;
-            double rotated[3];
-            quat_rotate(rotated, parent_q, l);
-            vec3_add(p, positions + 3 * parent, rotated);
-            quat_mul(q, parent_q, r);
-        }
+        fk_joint(joints[j].parent, j, r, l, positions, orientations);
     }
 }
 
@@ -73,19 +80,7 @@ static void fk_row(const bvh_clip *clip, const double *row, double *positions,
     for (int j = 0; j < clip->joint_count; j++) {
         double r[4], l[3];
         clip_joint_local(&joints[j], row, r, l);
-        double *p = positions + 3 * j;
-        double *q = orientations + 4 * j;
-        int parent = joints[j].parent;
-        if (parent < 0) {
-            vec3_copy(p, l);
-            quat_copy(q, r);
-        } else {
-            const double *parent_q = orientations + 4 * parent;
-            double rotated[3];
-            quat_rotate(rotated, parent_q, l);
-            vec3_add(p, positions + 3 * parent, rotated);
-            quat_mul(q, parent_q, r);
-        }
+        fk_joint(joints[j].parent, j, r, l, positions, orientations);
     }
 }
 
