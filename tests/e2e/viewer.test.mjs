@@ -97,7 +97,9 @@ describe('browser viewer', { skip, timeout: 120000 }, () => {
     const buffer = await page.locator('#view').screenshot({ path: path.join(shots, `${name}.png`) });
     return decodePng(buffer);
   };
-  const state = (expression) => page.evaluate(expression);
+  // Read the page after its next frame, so the state and what the panel
+  // shows of it agree (the panel renders once per animation frame).
+  const state = (expression) => page.evaluate(`window.bvhd.rendered().then(${expression})`);
   const waitFor = (predicate, arg, timeout = 10000) => page.waitForFunction(predicate, arg, { timeout, polling: 50 });
 
   before(async () => {
@@ -500,6 +502,12 @@ describe('browser viewer', { skip, timeout: 120000 }, () => {
     try {
       await hidpi.goto(`${daemon.base}/?debug&clip=swing`);
       await hidpi.waitForFunction(() => window.bvhd && window.bvhd.state.drawn.count > 0, null, { timeout: 10000 });
+      // the buffer follows the CSS size at the next frame: the layout may
+      // still change as the panel fills in, so wait for them to agree
+      await hidpi.waitForFunction(() => {
+        const c = document.getElementById('view');
+        return c.width === c.clientWidth * 2 && c.height === c.clientHeight * 2;
+      }, null, { timeout: 5000 }).catch(() => {});
       const size = await hidpi.evaluate(() => {
         const c = document.getElementById('view');
         return { width: c.width, height: c.height, cssWidth: c.clientWidth, cssHeight: c.clientHeight,

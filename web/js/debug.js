@@ -1,5 +1,5 @@
 // debug.js - the test hook, installed only with ?debug in the URL:
-// window.bvhd = {state, project(point), handle(), actions}. `state` is a
+// window.bvhd = {state, project(point), handle(), rendered(), actions}. `state` is a
 // read-only view that copies what it hands out only when read (typed
 // arrays become plain arrays), so drawing never copies a pose for it.
 
@@ -22,7 +22,7 @@ function readOnly(value) {
   return view;
 }
 
-export function installDebugHook(win, store, canvas) {
+export function installDebugHook(win, store, canvas, afterFrame) {
   const { state } = store;
   win.bvhd = {
     state: readOnly(state),
@@ -44,6 +44,9 @@ export function installDebugHook(win, store, canvas) {
       const h = store.handle();
       return h ? { center: Array.from(h.center), radius: h.radius } : null;
     },
+    // Resolves at the end of the next frame, when the panel and canvas show
+    // the state: a test reading state and page together awaits it first.
+    rendered: () => new Promise((resolve) => afterFrame(resolve)),
     actions: store.actions,
   };
 }

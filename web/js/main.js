@@ -30,8 +30,11 @@ store.onChange(() => { needsDraw = true; });
 
 renderer.setBody(createBody(gl));
 
+// Callbacks run at the end of the next frame, once the page shows the state
+// (the debug hook's rendered()).
+const afterFrame = [];
 if (params.has('debug')) {
-  import('./debug.js').then((module) => module.installDebugHook(window, store, canvas));
+  import('./debug.js').then((module) => module.installDebugHook(window, store, canvas, (done) => afterFrame.push(done)));
 }
 
 let drawsThisSecond = 0;
@@ -54,6 +57,7 @@ function frame(now) {
     secondStart = now;
   }
   ui.render(state);
+  for (const done of afterFrame.splice(0)) done();
 }
 
 requestAnimationFrame(frame);
