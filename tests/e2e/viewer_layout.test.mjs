@@ -83,12 +83,12 @@ describe('the viewer at 1400×900 and 390×844 on real rigs', { skip, timeout: 4
     test(`${size.name}: no horizontal scroll with the longest clip name, the canvas's size`, async () => {
       const page = await open(size, `clip=${encodeURIComponent(longest)}`);
       try {
-        const m = await page.evaluate(() => ({
+        const m = await page.evaluate(() => window.bvhd.rendered().then(() => ({
           scrollWidth: document.documentElement.scrollWidth, innerWidth, innerHeight,
           canvas: [document.getElementById('view').clientWidth, document.getElementById('view').clientHeight],
           clip: window.bvhd.state.clipId, info: document.getElementById('clip-info').textContent,
           height: window.bvhd.state.clip.height,
-        }));
+        })));
         assert.equal(m.clip, longest);
         assert.ok(m.scrollWidth <= m.innerWidth, `page ${m.scrollWidth} px wide in a ${m.innerWidth} px window`);
         assert.ok(m.canvas[1] >= m.innerHeight / 2, `canvas ${m.canvas[1]} px tall of ${m.innerHeight}`);
