@@ -22,16 +22,34 @@
 /* 1.5 · 2^23: x + M rounds x to an integer in the low mantissa bits. */
 #define FK_F32_ROUND_MAGIC 12582912.0f
 #define FK_F32_HALF_DEG_TO_RAD ((float)(3.14159265358979323846 / 360.0))
-/* sin x = x + x^3 (S3 + x^2 (S5 + x^2 S7)), cos x = 1 - x^2/2 + x^4 (C4 +
- * x^2 (C6 + x^2 C8)) on |x| <= pi/4: least-squares fits (relative error of
- * sin 7e-9, absolute error of cos 3e-10, below float32's rounding). */
-#define FK_F32_S3 (-0.16666653752326965f)
-#define FK_F32_S5 0.00833214819431305f
-#define FK_F32_S7 (-0.00019513911684043705f)
-#define FK_F32_C4 0.04166664555668831f
-#define FK_F32_C6 (-0.001388734090141952f)
-#define FK_F32_C8 2.4435832528979518e-05f
-enum { FK_F32_MAX_CHANNELS = 768 /* more: the scalar path */ };
+/* sin x = x + x^3 (S3 + x^2 (S5 + x^2 (S7 + x^2 S9))), cos x = 1 - x^2/2 +
+ * x^4 (C4 + x^2 (C6 + x^2 (C8 + x^2 C10))) on |x| <= pi/2: least-squares fits
+ * reweighted toward the minimax error (in float32, the absolute error of
+ * either is 1.2e-7, about float32's rounding at 1). */
+#define FK_F32_S3 (-0.16666659712791443f)
+#define FK_F32_S5 0.00833306647837162f
+#define FK_F32_S7 (-0.00019809602235909551f)
+#define FK_F32_S9 2.6057791728817392e-06f
+#define FK_F32_C4 0.041666656732559204f
+#define FK_F32_C6 (-0.0013888569083064795f)
+#define FK_F32_C8 2.476930239936337e-05f
+#define FK_F32_C10 (-2.619379131374444e-07f)
+enum {
+    FK_F32_MAX_CHANNELS = 768, /* more: the scalar path */
+    FK_F32_MAX_JOINTS = 512    /* more: the scalar path */
+};
+
+/* What the vector block needs of a joint, made once per call (fk_f32_plan):
+ * no channel decoding or parent search per block. */
+typedef struct {
+    float offset[3];
+    short position[3]; /* lanes row of the channel that replaces offset[a], or -1 */
+    short rotation[BVH_MAX_JOINT_CHANNELS]; /* lanes rows of the rotation channels, in order */
+    unsigned char axis[BVH_MAX_JOINT_CHANNELS]; /* their axes: 0 x, 1 y, 2 z */
+    unsigned char rotations;
+    unsigned char order; /* three rotations: 9 axis[0] + 3 axis[1] + axis[2]; else 27 */
+    unsigned char depth; /* slot on the depth stack; the parent's is depth - 1 */
+} fk_f32_joint;
 
 /* fk_frame's arithmetic in double on a depth stack, rounded to float32 on
  * store: `count` frames first, first + step, ... (inside the clip), joints in
@@ -74,6 +92,36 @@ static void fk_f32_scalar(const bvh_clip *clip, int first, int count, int step,
     }
 }
 
+/* The block's plan of every joint (joints in depth-first order, depth below
+ * FK_BLOCK_MAX_DEPTH: fk_block_max_depth has checked). */
+static void fk_f32_plan(const bvh_clip *clip, fk_f32_joint *plan)
+{
+    for (int j = 0; j < clip->joint_count; j++) {
+        const bvh_joint *joint = &clip->joints[j];
+        fk_f32_joint *out = &plan[j];
+        out->rotations = 0;
+        out->depth = joint->parent < 0 ? 0 : (unsigned char)(plan[joint->parent].depth + 1);
+        for (int a = 0; a < 3; a++) {
+            out->offset[a] = (float)joint->offset[a];
+            out->position[a] = -1;
+        }
+        for (int c = 0; c < joint->channel_count; c++) {
+            int channel = joint->channels[c];
+            short row = (short)(joint->channel_base + c);
+            if (channel < BVH_XROTATION) {
+                out->position[channel] = row;
+            } else {
+                out->rotation[out->rotations] = row;
+                out->axis[out->rotations] = (unsigned char)(channel - BVH_XROTATION);
+                out->rotations++;
+            }
+        }
+        out->order = out->rotations == 3
+                         ? (unsigned char)(out->axis[0] * 9 + out->axis[1] * 3 + out->axis[2])
+                         : 27;
+    }
+}
+
 #if defined(__x86_64__) && defined(__GNUC__)
 
 #include <immintrin.h>
@@ -89,7 +137,7 @@ static void fk_f32_scalar(const bvh_clip *clip, int first, int count, int step,
 #undef KFMA
 
 #define KW 16
-#define KTARGET __attribute__((target("avx512f")))
+#define KTARGET __attribute__((target("avx512f,fma")))
 #define KNAME(x) x##_avx512
 #define KFMA(a, b, c) ((vf_avx512)_mm512_fmadd_ps((__m512)(a), (__m512)(b), (__m512)(c)))
 #include "fk_f32_kernel.h"
@@ -130,16 +178,20 @@ int fk_frames_f32_on(fk_path path, const bvh_clip *clip, int first, int end, int
         return count;
     if (path == FK_PATH_AUTO)
         path = fk_path_auto_f32();
-    if (!f32_path_available(path) || clip->channel_count > FK_F32_MAX_CHANNELS)
+    if (!f32_path_available(path) || clip->channel_count > FK_F32_MAX_CHANNELS ||
+        clip->joint_count > FK_F32_MAX_JOINTS)
         path = FK_PATH_SCALAR;
     int done = 0;
 #if defined(__x86_64__) && defined(__GNUC__)
-    if (path == FK_PATH_AVX512) {
-        done = count - count % 16;
-        frames_avx512(clip, first, done, step, positions, orientations);
-    } else if (path == FK_PATH_AVX2) {
-        done = count - count % 8;
-        frames_avx2(clip, first, done, step, positions, orientations);
+    if (path == FK_PATH_AVX512 || path == FK_PATH_AVX2) {
+        fk_f32_joint plan[FK_F32_MAX_JOINTS];
+        fk_f32_plan(clip, plan);
+        int width = path == FK_PATH_AVX512 ? 16 : 8;
+        done = count - count % width;
+        if (path == FK_PATH_AVX512)
+            frames_avx512(clip, plan, first, done, step, positions, orientations);
+        else
+            frames_avx2(clip, plan, first, done, step, positions, orientations);
     }
 #endif
     size_t joints = (size_t)clip->joint_count;

@@ -6,19 +6,21 @@
  *   KTARGET     the function attribute that enables the instruction set
  *   KNAME(x)    x with the width's suffix (x##_avx2, x##_avx512)
  *   KFMA(a,b,c) a·b + c rounded once (the width's FMA intrinsic)
+ * and the per-joint plan fk_f32_joint (which lanes rows feed a joint, its
+ * offset as float32, its slot on the depth stack), made once per call.
  *
  * Structure of arrays across frames: every value (a channel's angle, a
  * quaternion component, a position coordinate) is one vector holding it for
  * KW frames. Per block of KW frames:
  *   1. the block's MOTION values are copied, as float32, channel-major into
  *      `lanes` (one row of KW floats per channel);
- *   2. per joint, root to leaves: each rotation channel's half-angle sin
- *      and cos by polynomial (no table: gathers are slow), the first two
- *      single-axis factors multiplied with 4 products instead of 16, then
- *      Q_i = Q_parent · R_i and P_i = P_parent + Q_parent · L_i from the
- *      parent's state on a depth stack;
- *   3. the joint's position (and, when asked, orientation) lanes are written
- *      to each frame's row.
+ *   2. per joint, root to leaves, straight from the plan: each rotation
+ *      channel's half-angle sin and cos by polynomial (no table: gathers are
+ *      slow), the first two single-axis factors multiplied with 4 products
+ *      instead of 16, then Q_i = Q_parent · R_i and P_i = P_parent + Q_parent
+ *      · L_i from the parent's slot on the depth stack;
+ *   3. the joint's position (and, when asked, orientation) goes to each
+ *      frame's row by a 4 x KW transpose and one 16-byte store per frame.
  * Returns nonzero when a lane's angle is outside the polynomial's range
  * (|a| >= FK_F32_ANGLE_LIMIT or NaN): the caller redoes that block.
  */
@@ -37,6 +39,13 @@ static inline KTARGET VF KNAME(splat)(float value)
 {
     VF zero = {0};
     return zero + value; /* a scalar operand is broadcast to every lane */
+}
+
+static inline KTARGET VF KNAME(load)(const float *at)
+{
+    VF value;
+    memcpy(&value, at, sizeof value);
+    return value;
 }
 
 /* The 8x8 transpose of rows[0..7] (8 floats each) into cols[0..7]. */
@@ -83,77 +92,90 @@ static inline KTARGET void KNAME(load_lanes)(const double *const rows[KW], size_
             lanes[c * KW + (size_t)i] = (float)rows[i][c];
 }
 
-/* Output staging: up to 8 vectors (consecutive floats of every frame's
- * row, from `column` on) wait here and go out as 8x8 transposed tiles. */
-typedef struct {
-    float rows[8][KW];
-    int count;
-    size_t column;
-} KNAME(tile);
-
-static inline KTARGET void KNAME(tile_flush)(KNAME(tile) *tile, float *const out[KW])
+/* One frame's 4 floats of a transposed group: all 4 at `at`, or (three)
+ * only the first 3, for the last joint's position, whose fourth float
+ * would land past the frame's row. */
+static inline KTARGET void KNAME(put)(float *at, __m128 v, int three)
 {
-    if (tile->count == 8) {
-        for (int g = 0; g < KW; g += 8) {
-            __m256 in[8], cols[8];
-            for (int k = 0; k < 8; k++)
-                in[k] = _mm256_loadu_ps(tile->rows[k] + g);
-            KNAME(transpose8)(in, cols);
-            for (int i = 0; i < 8; i++)
-                _mm256_storeu_ps(out[g + i] + tile->column, cols[i]);
-        }
+    if (three) {
+        _mm_storel_pi((__m64 *)at, v);
+        _mm_store_ss(at + 2, _mm_movehl_ps(v, v));
     } else {
-        for (int i = 0; i < KW; i++)
-            for (int k = 0; k < tile->count; k++)
-                out[i][tile->column + (size_t)k] = tile->rows[k][i];
+        _mm_storeu_ps(at, v);
     }
-    tile->column += (size_t)tile->count;
-    tile->count = 0;
 }
 
-static inline KTARGET void KNAME(tile_push)(KNAME(tile) *tile, VF value, float *const out[KW])
+/* Frame i's [a_i, b_i, c_i, d_i] to out[i] + column, every frame of the
+ * block. A position's three coordinates pass c twice: the fourth float is
+ * overwritten by the next joint's x (joints go in order), except for the
+ * last joint (three), which stores only 3. */
+static inline KTARGET void KNAME(store4)(VF a, VF b, VF c, VF d, float *const out[KW],
+                                         size_t column, int three)
 {
-    memcpy(tile->rows[tile->count], &value, sizeof value);
-    if (++tile->count == 8)
-        KNAME(tile_flush)(tile, out);
+#if KW == 16
+    __m512 t0 = _mm512_unpacklo_ps((__m512)a, (__m512)b);
+    __m512 t1 = _mm512_unpackhi_ps((__m512)a, (__m512)b);
+    __m512 t2 = _mm512_unpacklo_ps((__m512)c, (__m512)d);
+    __m512 t3 = _mm512_unpackhi_ps((__m512)c, (__m512)d);
+    /* u_m's 128-bit chunk k is frame 4k + m */
+    __m512 u[4] = {_mm512_shuffle_ps(t0, t2, 0x44), _mm512_shuffle_ps(t0, t2, 0xEE),
+                   _mm512_shuffle_ps(t1, t3, 0x44), _mm512_shuffle_ps(t1, t3, 0xEE)};
+    _Pragma("GCC unroll 4")
+    for (int m = 0; m < 4; m++) {
+        KNAME(put)(out[m] + column, _mm512_castps512_ps128(u[m]), three);
+        KNAME(put)(out[4 + m] + column, _mm512_extractf32x4_ps(u[m], 1), three);
+        KNAME(put)(out[8 + m] + column, _mm512_extractf32x4_ps(u[m], 2), three);
+        KNAME(put)(out[12 + m] + column, _mm512_extractf32x4_ps(u[m], 3), three);
+    }
+#else
+    __m256 t0 = _mm256_unpacklo_ps((__m256)a, (__m256)b);
+    __m256 t1 = _mm256_unpackhi_ps((__m256)a, (__m256)b);
+    __m256 t2 = _mm256_unpacklo_ps((__m256)c, (__m256)d);
+    __m256 t3 = _mm256_unpackhi_ps((__m256)c, (__m256)d);
+    __m256 u[4] = {_mm256_shuffle_ps(t0, t2, 0x44), _mm256_shuffle_ps(t0, t2, 0xEE),
+                   _mm256_shuffle_ps(t1, t3, 0x44), _mm256_shuffle_ps(t1, t3, 0xEE)};
+    _Pragma("GCC unroll 4")
+    for (int m = 0; m < 4; m++) {
+        KNAME(put)(out[m] + column, _mm256_castps256_ps128(u[m]), three);
+        KNAME(put)(out[4 + m] + column, _mm256_extractf128_ps(u[m], 1), three);
+    }
+#endif
 }
 
-/* sin and cos of half of `angle` (degrees, KW lanes). With n = round(a/180)
- * and d = a - 180 n (|d| <= 90), a/2 = 90 n + d/2: the polynomials give
- * sin and cos of x = d/2 in radians (|x| <= pi/4), and n mod 4 (the low
- * bits of the rounding's float) swaps and signs them. Lanes outside the
- * range set their bits in *bad. */
-static inline KTARGET void KNAME(half_sincos)(VF angle, VF *sin_out, VF *cos_out, VI *bad)
+/* sin and cos of half of `angle` (degrees, KW lanes), up to a common sign.
+ * With n = round(a/360) and d = a - 360 n (|d| <= 180), a/2 = 180 n + d/2:
+ * the polynomials give sin and cos of x = d/2 in radians (|x| <= pi/2), and
+ * the true pair is (-1)^n times them; n's parity (the low bit of the
+ * rounding's float) goes into *sign's top bit, for the caller to apply once
+ * per joint. Lanes outside the range set their bits in *bad. */
+static inline KTARGET void KNAME(half_sincos)(VF angle, VF *sin_out, VF *cos_out, VI *sign,
+                                              VI *bad)
 {
     const VF magic = KNAME(splat)(FK_F32_ROUND_MAGIC);
-    VI magnitude = (VI)angle & 0x7fffffff;
-    *bad |= ~(magnitude < (VI)KNAME(splat)(FK_F32_ANGLE_LIMIT)); /* NaN's bits are larger */
-    VF rounded = KFMA(angle, KNAME(splat)(1.0f / 180.0f), magic);
-    VI quadrant = (VI)rounded;
+    VI magnitude = (VI)angle & 0x7fffffff; /* as integers, ordered as |angle|; NaN above all */
+    *bad |= magnitude >= (VI)KNAME(splat)(FK_F32_ANGLE_LIMIT);
+    VF rounded = KFMA(angle, KNAME(splat)(1.0f / 360.0f), magic);
+    *sign ^= (VI)rounded << 31;
     VF n = rounded - magic;
-    VF d = KFMA(n, KNAME(splat)(-180.0f), angle);
+    VF d = KFMA(n, KNAME(splat)(-360.0f), angle);
     VF x = d * KNAME(splat)(FK_F32_HALF_DEG_TO_RAD);
     VF x2 = x * x;
-    VF sp = KFMA(KFMA(KFMA(x2, KNAME(splat)(FK_F32_S7), KNAME(splat)(FK_F32_S5)), x2,
-                      KNAME(splat)(FK_F32_S3)), x2 * x, x);
-    VF cp = KFMA(KFMA(KFMA(KFMA(x2, KNAME(splat)(FK_F32_C8), KNAME(splat)(FK_F32_C6)), x2,
-                           KNAME(splat)(FK_F32_C4)), x2, KNAME(splat)(-0.5f)), x2,
-                 KNAME(splat)(1.0f));
-    VI swap = -(quadrant & 1);
-    VI s_bits = ((VI)sp & ~swap) | ((VI)cp & swap);
-    VI c_bits = ((VI)cp & ~swap) | ((VI)sp & swap);
-    *sin_out = (VF)(s_bits ^ ((quadrant << 30) & (int32_t)0x80000000));
-    *cos_out = (VF)(c_bits ^ (((quadrant + 1) << 30) & (int32_t)0x80000000));
+    *sin_out = KFMA(KFMA(KFMA(KFMA(x2, KNAME(splat)(FK_F32_S9), KNAME(splat)(FK_F32_S7)), x2,
+                              KNAME(splat)(FK_F32_S5)), x2, KNAME(splat)(FK_F32_S3)),
+                    x2 * x, x);
+    *cos_out = KFMA(KFMA(KFMA(KFMA(KFMA(x2, KNAME(splat)(FK_F32_C10), KNAME(splat)(FK_F32_C8)),
+                                   x2, KNAME(splat)(FK_F32_C6)), x2, KNAME(splat)(FK_F32_C4)),
+                         x2, KNAME(splat)(-0.5f)), x2, KNAME(splat)(1.0f));
 }
 
 /* rotation · (s·axis, c), in place (clip_turn's formulas, with FMA). */
-static inline KTARGET void KNAME(turn)(VF r[4], int channel, VF s, VF c)
+static inline KTARGET void KNAME(turn)(VF r[4], int axis, VF s, VF c)
 {
     VF x = r[0], y = r[1], z = r[2], w = r[3];
-    if (channel == BVH_XROTATION) {
+    if (axis == 0) {
         r[0] = KFMA(w, s, x * c); r[1] = KFMA(y, c, z * s);
         r[2] = KFMA(z, c, -(y * s)); r[3] = KFMA(w, c, -(x * s));
-    } else if (channel == BVH_YROTATION) {
+    } else if (axis == 1) {
         r[0] = KFMA(x, c, -(z * s)); r[1] = KFMA(w, s, y * c);
         r[2] = KFMA(x, s, z * c); r[3] = KFMA(w, c, -(y * s));
     } else {
@@ -162,69 +184,93 @@ static inline KTARGET void KNAME(turn)(VF r[4], int channel, VF s, VF c)
     }
 }
 
+/* r = the product of three single-axis turns about axes a, b, c (constants
+ * once inlined, so r stays in registers), given each one's half-angle sin
+ * and cos. */
+static inline KTARGET void KNAME(rot3)(VF r[4], int a, int b, int c, const VF s[3],
+                                       const VF k[3])
+{
+    const VF zero = {0};
+    r[0] = r[1] = r[2] = zero;
+    r[a] = s[0];
+    r[3] = k[0];
+    if (b != a) {
+        /* (s1 e1 + c1)(s2 e2 + c2) = c1 c2 + c1 s2 e2 + s1 c2 e1 + s1 s2 (e1 x e2) */
+        int third = 3 - a - b;
+        VF ss = s[0] * s[1];
+        r[3] = k[0] * k[1];
+        r[b] = k[0] * s[1];
+        r[a] = s[0] * k[1];
+        r[third] = b == (a + 1) % 3 ? ss : -ss;
+    } else {
+        KNAME(turn)(r, b, s[1], k[1]);
+    }
+    KNAME(turn)(r, c, s[2], k[2]);
+}
+
+#define KROT3_CASE(a, b, c)                                                                   \
+    case (a) * 9 + (b) * 3 + (c):                                                             \
+        KNAME(rot3)(r, a, b, c, s, k);                                                        \
+        break;
+#define KROT3_CASES(a, b)                                                                     \
+    KROT3_CASE(a, b, 0) KROT3_CASE(a, b, 1) KROT3_CASE(a, b, 2)
+
 /* One block of KW frames: `lanes` holds the block's channels (row c = the
  * KW frames' values of channel c), out_p[i] / out_q[i] frame i's rows
  * (out_q NULL: orientations are not written). Returns nonzero when a lane
  * needs the scalar path. */
-static KTARGET int KNAME(block)(const bvh_clip *clip, const float *lanes,
+static KTARGET int KNAME(block)(const fk_f32_joint *plan, int joint_count, const float *lanes,
                                 float *const out_p[KW], float *const out_q[KW])
 {
     KNAME(state) stack[FK_BLOCK_MAX_DEPTH];
-    int path[FK_BLOCK_MAX_DEPTH];
-    int top = -1;
     VI bad = {0};
     const VF zero = {0}, one = KNAME(splat)(1.0f);
-    KNAME(tile) tile_p = {.count = 0, .column = 0}, tile_q = {.count = 0, .column = 0};
-    for (int j = 0; j < clip->joint_count; j++) {
-        const bvh_joint *joint = &clip->joints[j];
+    const int orientations = out_q != NULL;
+    for (int j = 0; j < joint_count; j++) {
+        const fk_f32_joint *joint = &plan[j];
         /* 1. the local pose */
-        VF r[4] = {zero, zero, zero, one};
         VF l[3];
+        _Pragma("GCC unroll 4")
         for (int a = 0; a < 3; a++)
-            l[a] = KNAME(splat)((float)joint->offset[a]);
-        const float *values = lanes + (size_t)joint->channel_base * KW;
-        int turned = 0, first_axis = 0;
-        VF first_s = zero, first_c = one;
-        for (int c = 0; c < joint->channel_count; c++) {
-            int channel = joint->channels[c];
-            VF value;
-            memcpy(&value, values + (size_t)c * KW, sizeof value);
-            if (channel < BVH_XROTATION) {
-                l[channel] = value;
-                continue;
+            l[a] = joint->position[a] < 0 ? KNAME(splat)(joint->offset[a])
+                                          : KNAME(load)(lanes + (size_t)joint->position[a] * KW);
+        VF r[4] = {zero, zero, zero, one};
+        VI sign = {0};
+        if (joint->order < 27) {
+            /* the common case: three turns, each order its own straight code */
+            VF s[3], k[3];
+            _Pragma("GCC unroll 4")
+            for (int t = 0; t < 3; t++)
+                KNAME(half_sincos)(KNAME(load)(lanes + (size_t)joint->rotation[t] * KW), &s[t],
+                                   &k[t], &sign, &bad);
+            switch (joint->order) {
+                KROT3_CASES(0, 0) KROT3_CASES(0, 1) KROT3_CASES(0, 2)
+                KROT3_CASES(1, 0) KROT3_CASES(1, 1) KROT3_CASES(1, 2)
+                KROT3_CASES(2, 0) KROT3_CASES(2, 1) KROT3_CASES(2, 2)
             }
-            VF s, k;
-            KNAME(half_sincos)(value, &s, &k, &bad);
-            int axis = channel - BVH_XROTATION;
-            if (turned == 0) {
-                first_axis = axis; first_s = s; first_c = k;
-                r[axis] = s; r[3] = k;
-            } else if (turned == 1 && axis != first_axis) {
-                /* (s1 e1 + c1)(s2 e2 + c2) = c1 c2 + c1 s2 e2 + s1 c2 e1 + s1 s2 (e1 x e2) */
-                int third = 3 - first_axis - axis;
-                VF ss = first_s * s;
-                r[3] = first_c * k;
-                r[axis] = first_c * s;
-                r[first_axis] = first_s * k;
-                r[third] = (axis == (first_axis + 1) % 3) ? ss : -ss;
-            } else {
-                KNAME(turn)(r, channel, s, k);
+        } else {
+            for (int t = 0; t < joint->rotations; t++) {
+                VF s, k;
+                KNAME(half_sincos)(KNAME(load)(lanes + (size_t)joint->rotation[t] * KW), &s, &k,
+                                   &sign, &bad);
+                KNAME(turn)(r, joint->axis[t], s, k);
             }
-            turned++;
         }
-        /* 2. the global pose, from the parent's on the depth stack */
-        int parent = joint->parent;
-        while (top >= 0 && path[top] != parent)
-            top--;
-        KNAME(state) *self = &stack[++top];
-        path[top] = j;
-        if (parent < 0) {
+        if (orientations) /* positions do not depend on the quaternion's sign */
+            _Pragma("GCC unroll 4")
+            for (int a = 0; a < 4; a++)
+                r[a] = (VF)((VI)r[a] ^ sign);
+        /* 2. the global pose, from the parent's slot on the depth stack */
+        KNAME(state) *self = &stack[joint->depth];
+        if (joint->depth == 0) {
+            _Pragma("GCC unroll 4")
             for (int a = 0; a < 3; a++)
                 self->p[a] = l[a];
+            _Pragma("GCC unroll 4")
             for (int a = 0; a < 4; a++)
                 self->q[a] = r[a];
         } else {
-            const VF *q = stack[top - 1].q, *pp = stack[top - 1].p;
+            const VF *q = stack[joint->depth - 1].q, *pp = stack[joint->depth - 1].p;
             /* t = 2 (q.xyz x l); rotated = l + w t + q.xyz x t */
             VF tx = KFMA(q[1], l[2], -(q[2] * l[1]));
             VF ty = KFMA(q[2], l[0], -(q[0] * l[2]));
@@ -233,33 +279,37 @@ static KTARGET int KNAME(block)(const bvh_clip *clip, const float *lanes,
             self->p[0] = pp[0] + KFMA(q[3], tx, l[0]) + KFMA(q[1], tz, -(q[2] * ty));
             self->p[1] = pp[1] + KFMA(q[3], ty, l[1]) + KFMA(q[2], tx, -(q[0] * tz));
             self->p[2] = pp[2] + KFMA(q[3], tz, l[2]) + KFMA(q[0], ty, -(q[1] * tx));
-            /* Q = q · r */
-            self->q[0] = KFMA(q[3], r[0], KFMA(q[0], r[3], KFMA(q[1], r[2], -(q[2] * r[1]))));
-            self->q[1] = KFMA(q[3], r[1], KFMA(q[1], r[3], KFMA(q[2], r[0], -(q[0] * r[2]))));
-            self->q[2] = KFMA(q[3], r[2], KFMA(q[2], r[3], KFMA(q[0], r[1], -(q[1] * r[0]))));
-            self->q[3] = KFMA(q[3], r[3], -KFMA(q[0], r[0], KFMA(q[1], r[1], q[2] * r[2])));
+            /* Q = q · r (r = 1 for a joint without rotations: an End Site) */
+            if (joint->rotations == 0) {
+                _Pragma("GCC unroll 4")
+                for (int a = 0; a < 4; a++)
+                    self->q[a] = q[a];
+            } else {
+                self->q[0] = KFMA(q[3], r[0], KFMA(q[0], r[3], KFMA(q[1], r[2], -(q[2] * r[1]))));
+                self->q[1] = KFMA(q[3], r[1], KFMA(q[1], r[3], KFMA(q[2], r[0], -(q[0] * r[2]))));
+                self->q[2] = KFMA(q[3], r[2], KFMA(q[2], r[3], KFMA(q[0], r[1], -(q[1] * r[0]))));
+                self->q[3] = KFMA(q[3], r[3], -KFMA(q[0], r[0], KFMA(q[1], r[1], q[2] * r[2])));
+            }
         }
-        /* 3. to the frames' rows, through the transposing tiles */
-        for (int a = 0; a < 3; a++)
-            KNAME(tile_push)(&tile_p, self->p[a], out_p);
-        if (out_q)
-            for (int a = 0; a < 4; a++)
-                KNAME(tile_push)(&tile_q, self->q[a], out_q);
+        /* 3. to the frames' rows */
+        if (j == joint_count - 1)
+            KNAME(store4)(self->p[0], self->p[1], self->p[2], self->p[2], out_p, 3 * (size_t)j, 1);
+        else
+            KNAME(store4)(self->p[0], self->p[1], self->p[2], self->p[2], out_p, 3 * (size_t)j, 0);
+        if (orientations)
+            KNAME(store4)(self->q[0], self->q[1], self->q[2], self->q[3], out_q, 4 * (size_t)j, 0);
     }
-    KNAME(tile_flush)(&tile_p, out_p);
-    if (out_q)
-        KNAME(tile_flush)(&tile_q, out_q);
-    VI none = {0};
     int any = 0;
     for (int i = 0; i < KW; i++)
-        any |= bad[i] != none[i];
+        any |= bad[i];
     return any;
 }
 
 /* FK of `count` frames first, first + step, ... (a multiple of KW) into the
- * float32 outputs; a block with a lane out of range is redone by `slow`. */
-static KTARGET void KNAME(frames)(const bvh_clip *clip, int first, int count, int step,
-                                  float *positions, float *orientations)
+ * float32 outputs; a block with a lane out of range is redone by the scalar
+ * path. */
+static KTARGET void KNAME(frames)(const bvh_clip *clip, const fk_f32_joint *plan, int first,
+                                  int count, int step, float *positions, float *orientations)
 {
     size_t joints = (size_t)clip->joint_count, channels = (size_t)clip->channel_count;
     float lanes[FK_F32_MAX_CHANNELS * KW];
@@ -272,10 +322,12 @@ static KTARGET void KNAME(frames)(const bvh_clip *clip, int first, int count, in
             out_q[i] = orientations ? orientations + (size_t)(k + i) * joints * 4 : NULL;
         }
         KNAME(load_lanes)(rows, channels, lanes);
-        if (KNAME(block)(clip, lanes, out_p, orientations ? out_q : NULL))
+        if (KNAME(block)(plan, clip->joint_count, lanes, out_p, orientations ? out_q : NULL))
             fk_f32_scalar(clip, first + k * step, KW, step, out_p[0], out_q[0]);
     }
 }
 
+#undef KROT3_CASE
+#undef KROT3_CASES
 #undef VF
 #undef VI
