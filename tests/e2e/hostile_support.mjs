@@ -1,5 +1,5 @@
 // hostile_support.mjs - what flood.test.mjs and hostile.test.mjs share: a
-// daemon on a temporary clips directory, a small stream client, pools of
+// daemon on a temporary clips directory, the stream client (stream_client.mjs), pools of
 // idle TCP sockets from chosen loopback addresses, and the checks that a
 // subscribed client still gets its frames on time.
 //
@@ -13,9 +13,9 @@ import net from 'node:net';
 import path from 'node:path';
 import { setTimeout as sleep } from 'node:timers/promises';
 import { Worker } from 'node:worker_threads';
-import WebSocket from 'ws';
 import { projectRoot, tempDir } from './helpers.mjs';
 import { fetchWithTimeout, startServer, stopAll } from './server.mjs';
+import { closeAllClients, isFrame, StreamClient as SharedStreamClient } from './stream_client.mjs';
 
 const sockets = new Set();
 const pools = new Set(); // idle-pool workers
@@ -49,6 +49,7 @@ export async function closeEverything() {
   await Promise.all([...pools].map((worker) => worker.terminate()));
   for (const s of sockets) s.destroy();
   sockets.clear();
+  closeAllClients();
   await stopAll();
   for (const dir of tempDirs.splice(0)) rmSync(dir, { recursive: true, force: true });
 }
@@ -147,131 +148,13 @@ export async function idlePool(port, count, addresses) {
 
 // ---- a stream client -------------------------------------------------------
 
-export const isFrame = (m) => m.binary !== undefined || m.type === 'frame';
+export { isFrame };
 
-export class StreamClient {
-  constructor(ws) {
-    this.ws = ws;
-    this.messages = [];
-    this.waiters = new Set();
-    this.closeInfo = null;
-    this.closed = new Promise((resolve) => {
-      ws.on('close', (code, reason) => {
-        this.closeInfo = { code, reason: reason.toString() };
-        resolve(this.closeInfo);
-        this.wake();
-      });
-    });
-    ws.on('message', (data, isBinary) => {
-      const at = performance.now();
-      if (isBinary) this.messages.push({ binary: data, at });
-      else if (data.subarray(0, 15).toString('latin1') === '{"type":"frame"') {
-        const head = data.subarray(0, 80).toString('latin1');
-        this.messages.push({ type: 'frame', t: Number(/"t":([-0-9.eE+]+)/.exec(head)[1]), at });
-      } else this.messages.push({ ...JSON.parse(data.toString('utf8')), at });
-      this.wake();
-    });
-    ws.on('error', () => {}); // surfaced through `closed`
-  }
-
-  // Connect from localAddress and resolve once hello arrived: the client,
-  // with helloMs (from the start of the connect). Rejects on refusal
-  // (error.status: the HTTP status, error.body) or after timeoutMs.
-  static open(port, { localAddress = '127.0.0.1', timeoutMs = 5000 } = {}) {
-    const startedAt = performance.now();
-    const ws = new WebSocket(`ws://127.0.0.1:${port}/stream`, 'bvhd.v1', { localAddress });
-    const socketOf = () => ws._socket;
-    const client = new StreamClient(ws);
-    return new Promise((resolve, reject) => {
-      const timer = setTimeout(() => {
-        ws.terminate();
-        reject(new Error(`no hello within ${timeoutMs} ms`));
-      }, timeoutMs);
-      ws.once('unexpected-response', (request, response) => {
-        let body = '';
-        response.on('data', (chunk) => { body += chunk; });
-        response.on('end', () => {
-          clearTimeout(timer);
-          ws.terminate();
-          reject(Object.assign(new Error(`refused with HTTP ${response.statusCode}: ${body}`),
-            { status: response.statusCode, body }));
-        });
-      });
-      ws.once('error', (error) => {
-        clearTimeout(timer);
-        ws.terminate();
-        reject(error);
-      });
-      client.next((m) => m.type === 'hello', { timeoutMs }).then(() => {
-        clearTimeout(timer);
-        sockets.add(socketOf());
-        client.helloMs = performance.now() - startedAt;
-        resolve(client);
-      }, (error) => {
-        clearTimeout(timer);
-        reject(Object.assign(error, { closeInfo: client.closeInfo }));
-      });
-    });
-  }
-
-  wake() {
-    for (const w of [...this.waiters]) w();
-  }
-
-  send(value) {
-    this.ws.send(typeof value === 'string' || Buffer.isBuffer(value) ? value : JSON.stringify(value));
-  }
-
-  // The first message at index >= from matching predicate; rejects when
-  // the connection closes first or after timeoutMs.
-  next(predicate, { from = 0, timeoutMs = 3000 } = {}) {
-    return new Promise((resolve, reject) => {
-      let index = from;
-      const check = () => {
-        for (; index < this.messages.length; index++) {
-          if (predicate(this.messages[index])) {
-            done();
-            resolve(this.messages[index]);
-            return;
-          }
-        }
-        if (this.closeInfo) {
-          done();
-          reject(new Error(`connection closed (${JSON.stringify(this.closeInfo)}) before the message`));
-        }
-      };
-      const timer = setTimeout(() => {
-        done();
-        reject(new Error(`no matching message within ${timeoutMs} ms`));
-      }, timeoutMs);
-      const done = () => {
-        clearTimeout(timer);
-        this.waiters.delete(check);
-      };
-      this.waiters.add(check);
-      check();
-    });
-  }
-
-  // Subscribe at speed 1 from clip time 0; resolves with the reply.
-  async subscribe(fields) {
-    const from = this.messages.length;
-    this.send({ type: 'subscribe', ...fields });
-    const reply = await this.next((m) => !isFrame(m), { from, timeoutMs: 5000 });
-    assert.equal(reply.type, 'subscribed', JSON.stringify(reply));
-    return reply;
-  }
-
-  // Resolves with {code, reason} once the server closes, or rejects after ms.
-  closedWithin(ms) {
-    return Promise.race([
-      this.closed,
-      sleep(ms).then(() => { throw new Error(`the connection is still open after ${ms} ms`); }),
-    ]);
-  }
-
-  close() {
-    this.ws.terminate();
+// stream_client.mjs's client, recording JSON frames light (parseFrames
+// false): these tests hold many clients at once.
+export class StreamClient extends SharedStreamClient {
+  static open(port, options = {}) {
+    return SharedStreamClient.open(port, { parseFrames: false, ...options });
   }
 }
 
