@@ -160,10 +160,11 @@ $(BUILD)/bench/bench_ik: bench/bench_ik.c $(call rel_objs,$(CORE_SRC))
 	@mkdir -p $(dir $@)
 	$(CC) $(WARN) $(OPT) -Isrc $^ -lm -o $@
 
-# the stream benchmark's load client (libwebsockets' client API)
-$(BUILD)/bench/bench_stream_client: bench/bench_stream_client.c | deps
+# the stream benchmark's load client (raw epoll engine, or libwebsockets' client API)
+$(BUILD)/bench/bench_stream_client: bench/bench_stream_client.c bench/bench_stream_raw.c \
+                                     bench/bench_stream_client.h | deps
 	@mkdir -p $(dir $@)
-	$(CC) $(WARN) $(OPT) $< $(PKG_CFLAGS) $(PKG_LIBS) -lpthread -lm -o $@
+	$(CC) $(WARN) $(OPT) $(filter %.c,$^) $(PKG_CFLAGS) $(PKG_LIBS) -lpthread -lm -o $@
 
 $(BUILD)/bench/bench_peers: bench/bench_peers.c $(call rel_objs,$(CORE_SRC))
 	@mkdir -p $(dir $@)

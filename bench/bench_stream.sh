@@ -8,7 +8,7 @@
 # config, runs a load client against it (N concurrent 60 fps streams of
 # walk, JSON then binary, growing N until under 99 % of frames arrive on
 # time), and stops the daemon. The load client is build/bench/
-# bench_stream_client (C, libwebsockets; `make build/bench/bench_stream_client`),
+# bench_stream_client (C, epoll or libwebsockets; `make build/bench/bench_stream_client`),
 # or bench/bench_stream.mjs (Node) with BENCH_STREAM_CLIENT=node. The
 # definitions (on time, expected, CPU per 1000 frames) are at the top of
 # both; the load client shares the machine's cores with bvhd and prints its
@@ -19,6 +19,7 @@
 # Knobs (environment): BENCH_STREAM_WINDOW (s measured per step, default 3),
 # BENCH_STREAM_LEVELS (C: 500,1000,2000,3000; node: 50,100,...,3200),
 # BENCH_STREAM_FPS (60), BENCH_STREAM_THREADS (C client threads, 1),
+# BENCH_STREAM_ENGINE (C client: raw, plain sockets and epoll; or lws),
 # BENCH_STREAM_CLIENT (c or node), BENCH_STREAM_BUDGET (node: s, 75).
 # About 40-80 s with the defaults.
 #
@@ -109,7 +110,7 @@ else
     "$client_bin" --port "$ws_port" --pid "$bvhd_pid" --duration "$duration" \
         --fps "${BENCH_STREAM_FPS:-60}" --window "${BENCH_STREAM_WINDOW:-3}" \
         --levels "${BENCH_STREAM_LEVELS:-500,1000,2000,3000}" \
-        --threads "${BENCH_STREAM_THREADS:-1}" || status=$?
+        --threads "${BENCH_STREAM_THREADS:-1}" --engine "${BENCH_STREAM_ENGINE:-raw}" || status=$?
 fi
 kill -0 "$bvhd_pid" 2>/dev/null || { cat "$tmp/bvhd.log" >&2; die "bvhd died during the benchmark"; }
 exit "$status"

@@ -1,5 +1,5 @@
-/* bench_stream_client.c - a C load client for bvhd's WebSocket pose stream
- * on libwebsockets' client API.
+/* bench_stream_client.c - a C load client for bvhd's WebSocket pose stream:
+ * steps, definitions, report, and the libwebsockets client engine.
  *
  *   build/bench/bench_stream_client --port WS_PORT --pid BVHD_PID --duration S [options]
  *
@@ -27,7 +27,15 @@
  * Options: --clip ID (walk) --fps F (60) --window S (3) --warmup S (0.5)
  *   --levels 500,1000,2000 --formats json,binary --threads T (1: service
  *   threads of this client, each with its own context and share of the
- *   streams) --host 127.0.0.1
+ *   streams) --engine raw|lws (raw: the default) --host 127.0.0.1
+ *
+ * Engines: `lws` is libwebsockets' client API; its client-side frame
+ * parser goes through every payload byte one call at a time, so it cost
+ * about 12-15 us of client CPU per frame and the client, not bvhd, was the
+ * limit past 1000 streams on 2 cores. `raw` (bench_stream_raw.c) speaks
+ * the same WebSocket handshake and framing on plain sockets and epoll,
+ * reading each socket in 64 KiB chunks and looking only at frame headers
+ * and the first HEAD_BYTES of each message.
  * Exit status 1 on a setup error (bad options, refused connections, a
  * stream error); speed never decides it.
  */
@@ -43,49 +51,14 @@
 #include <time.h>
 #include <unistd.h>
 
-enum { HEAD_BYTES = 96, LATE_BUCKETS = 10000 /* 0.1 ms each, up to 1 s */, MAX_LEVELS = 32 };
-
-typedef struct {
-    const char *host, *clip;
-    int port, pid, threads;
-    double fps, window_s, warmup_s, duration_s;
-    int levels[MAX_LEVELS], level_count;
-    bool formats[2]; /* json, binary */
-} options;
-
-struct worker;
-
-typedef struct {
-    struct worker *owner;
-    struct lws *wsi;
-    bool open, failed, subscribe_sent, subscribed;
-    double origin_ms, last_t;
-    int loops;
-    unsigned char head[HEAD_BYTES]; /* the first bytes of the message arriving */
-    size_t head_length;
-} conn;
-
-typedef struct worker {
-    const options *opt;
-    bool binary;
-    conn *conns;
-    int count;
-    struct lws_context *context;
-    pthread_t thread;
-    lws_sorted_usec_list_t tick;
-    int connected_so_far; /* connections asked for */
-    /* counters of the window, read by main after the thread ends */
-    long long received, on_time;
-    unsigned long late_histogram[LATE_BUCKETS + 1];
-    char error[160];
-} worker;
+#include "bench_stream_client.h"
 
 /* shared with the workers */
-static atomic_int g_opened, g_failed, g_subscribed;
-static atomic_bool g_subscribe_now, g_stop;
+atomic_int g_opened, g_failed, g_subscribed;
+atomic_bool g_subscribe_now, g_stop;
 static _Atomic double g_window_start = INFINITY, g_window_end = INFINITY;
 
-static double now_ms(void)
+double now_ms(void)
 {
     struct timespec ts;
     clock_gettime(CLOCK_MONOTONIC, &ts);
@@ -154,7 +127,7 @@ static void on_frame(conn *c, double t, double at)
     w->late_histogram[bucket > LATE_BUCKETS ? LATE_BUCKETS : bucket]++;
 }
 
-static void on_message(conn *c, bool binary, double at)
+void on_message(conn *c, bool binary, double at)
 {
     worker *w = c->owner;
     if (binary) {
@@ -176,6 +149,12 @@ static void on_message(conn *c, bool binary, double at)
     } else if (memcmp(text, error, sizeof error - 1) == 0 && w->error[0] == '\0') {
         snprintf(w->error, sizeof w->error, "%.*s", (int)c->head_length, text);
     }
+}
+
+int subscribe_text(const worker *w, char *out, size_t capacity)
+{
+    return snprintf(out, capacity, "{\"type\":\"subscribe\",\"clip\":\"%s\",\"fps\":%g,"
+                    "\"format\":\"%s\"}", w->opt->clip, w->opt->fps, w->binary ? "binary" : "json");
 }
 
 /* ---- libwebsockets ---------------------------------------------------------- */
@@ -212,10 +191,7 @@ static int on_event(struct lws *wsi, enum lws_callback_reasons reason, void *use
         if (c->subscribe_sent)
             break;
         unsigned char buf[LWS_PRE + 256];
-        int n = snprintf((char *)buf + LWS_PRE, 256,
-                         "{\"type\":\"subscribe\",\"clip\":\"%s\",\"fps\":%g,\"format\":\"%s\"}",
-                         c->owner->opt->clip, c->owner->opt->fps,
-                         c->owner->binary ? "binary" : "json");
+        int n = subscribe_text(c->owner, (char *)buf + LWS_PRE, 256);
         if (lws_write(wsi, buf + LWS_PRE, (size_t)n, LWS_WRITE_TEXT) < n)
             return -1;
         c->subscribe_sent = true;
@@ -326,8 +302,10 @@ static int run_step(const options *opt, bool binary, int count, step_result *r)
         info.port = CONTEXT_PORT_NO_LISTEN;
         info.protocols = protocols;
         info.fd_limit_per_thread = (unsigned int)w->count + 64;
-        w->context = lws_create_context(&info);
-        if (w->context == NULL || pthread_create(&w->thread, NULL, work, w)) {
+        if (!opt->raw)
+            w->context = lws_create_context(&info);
+        if ((!opt->raw && w->context == NULL) ||
+            pthread_create(&w->thread, NULL, opt->raw ? raw_work : work, w)) {
             fprintf(stderr, "bench_stream_client: cannot start a client context\n");
             exit(1);
         }
@@ -366,9 +344,11 @@ static int run_step(const options *opt, bool binary, int count, step_result *r)
     unsigned long histogram[LATE_BUCKETS + 1] = {0};
     for (int t = 0; t < threads; t++) {
         worker *w = &workers[t];
-        lws_cancel_service(w->context);
+        if (w->context)
+            lws_cancel_service(w->context);
         pthread_join(w->thread, NULL);
-        lws_context_destroy(w->context); /* closes its connections */
+        if (w->context)
+            lws_context_destroy(w->context); /* closes its connections */
         r->received += w->received;
         r->on_time += w->on_time;
         for (int b = 0; b <= LATE_BUCKETS; b++)
@@ -399,13 +379,13 @@ static void usage(void)
 {
     fprintf(stderr, "usage: bench_stream_client --port WS_PORT --pid PID --duration S [--clip ID] "
                     "[--fps F] [--window S] [--warmup S] [--levels N,N,...] "
-                    "[--formats json,binary] [--threads T] [--host H]\n");
+                    "[--formats json,binary] [--threads T] [--engine raw|lws] [--host H]\n");
     exit(1);
 }
 
 static void parse_options(int argc, char **argv, options *o)
 {
-    *o = (options){.host = "127.0.0.1", .clip = "walk", .threads = 1, .fps = 60,
+    *o = (options){.host = "127.0.0.1", .clip = "walk", .threads = 1, .raw = true, .fps = 60,
                    .window_s = 3, .warmup_s = 0.5, .formats = {true, true}};
     int defaults[] = {500, 1000, 2000, 3000};
     memcpy(o->levels, defaults, sizeof defaults);
@@ -421,6 +401,9 @@ static void parse_options(int argc, char **argv, options *o)
         else if (strcmp(name, "--window") == 0) o->window_s = atof(value);
         else if (strcmp(name, "--warmup") == 0) o->warmup_s = atof(value);
         else if (strcmp(name, "--threads") == 0) o->threads = atoi(value);
+        else if (strcmp(name, "--engine") == 0 && (strcmp(value, "raw") == 0 ||
+                                                    strcmp(value, "lws") == 0))
+            o->raw = strcmp(value, "raw") == 0;
         else if (strcmp(name, "--formats") == 0) {
             o->formats[0] = strstr(value, "json") != NULL;
             o->formats[1] = strstr(value, "binary") != NULL;
@@ -451,8 +434,9 @@ int main(int argc, char **argv)
     }
     long cores = sysconf(_SC_NPROCESSORS_ONLN);
     printf("bench_stream_client: %g fps streams of '%s', %g s measured per step after %g s of "
-           "warm-up, %d client thread(s) on the same %ld cores as bvhd (pid %d)\n",
-           opt.fps, opt.clip, opt.window_s, opt.warmup_s, opt.threads, cores, opt.pid);
+           "warm-up, %d client thread(s) (%s engine) on the same %ld cores as bvhd (pid %d)\n",
+           opt.fps, opt.clip, opt.window_s, opt.warmup_s, opt.threads,
+           opt.raw ? "raw epoll" : "libwebsockets", cores, opt.pid);
     printf("on time = arrival <= origin + t + 1 frame interval; client CPU%% is of one core "
            "(its ceiling is %d00 %%)\n", opt.threads);
     printf("%-7s%6s%10s%10s%10s%13s%10s%14s%13s\n", "format", "N", "expected", "received",
