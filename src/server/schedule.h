@@ -17,8 +17,14 @@ typedef struct {
     long index;    /* place in the heap; -1: not scheduled */
 } schedule_item;
 
+/* A heap slot: the item's due time (a copy, kept equal) and the item. */
 typedef struct {
-    schedule_item **heap;
+    double due;
+    schedule_item *item;
+} schedule_slot;
+
+typedef struct {
+    schedule_slot *heap;
     size_t count, capacity;
 } schedule;
 

@@ -34,7 +34,6 @@
 
 /* frames due this soon are sent in the batch being run (early, never late) */
 static const double BATCH_EARLY_S = 0.002;
-/* bytes of encoded frames the grids keep */
 
 _Static_assert(LWS_PRE <= GRID_HEADROOM, "grid frames keep room for the WebSocket header");
 
@@ -194,8 +193,11 @@ static void on_tick(lws_sorted_usec_list_t *timer)
     for (size_t runs = 2 * st->due.count + 2; runs > 0 && (first = schedule_first(&st->due)) &&
                                               first->due <= now + BATCH_EARLY_S; runs--) {
         connection *c = lws_container_of(first, connection, due);
-        schedule_remove(&st->due, first);
+        /* it stays in the heap (a reschedule moves it once); unrescheduled, it goes */
+        double was_due = first->due;
         session_on_timer(&c->protocol, now, realtime);
+        if (first->index >= 0 && first->due == was_due)
+            schedule_remove(&st->due, first);
     }
     st->in_batch = false;
     arm(st);
