@@ -432,19 +432,22 @@ if (stream) {
   row('WebSocket streams at 60 fps', 'failed (see logs/stream.log)', '', '', '>= 2000; <= 5 ms', '-');
 }
 if (memory) {
-  // Judged on the whole process's RSS after every frame was served once, with the frame cache
-  // at the stated size; only when the empty daemon alone is above 2x the channel data (a
-  // corpus smaller than the fixed overhead) is it judged on (RSS - empty) instead, and the
-  // row says so.
+  // Two verdicts, each on the whole process's RSS: with the clips loaded (issue 12's row:
+  // "resident memory with the 23 shared clips loaded"), and the stricter one after every
+  // frame was served once, with the frame cache full at its stated size. Only when the empty
+  // daemon alone is above 2x the channel data (a corpus smaller than the fixed overhead) are
+  // they judged on (RSS - empty) instead, and the rows say so.
   const channel = memory.channelBytes;
   const overheadRules = memory.rssEmpty > 2 * channel;
-  const judgedRatio = overheadRules ? (memory.rssFrames - memory.rssEmpty) / channel : memory.rssFrames / channel;
-  row(`RSS, ${memory.clips} clips, frame cache ${memory.cacheMb} MiB: empty / loaded / all frames served (MB)`,
-    `${fmt(memory.rssEmpty / 1e6)} / ${fmt(memory.rssLoaded / 1e6)} / ${fmt(memory.rssFrames / 1e6)}`,
+  const judged = (rss) => (overheadRules ? (rss - memory.rssEmpty) / channel : rss / channel);
+  const goalText = overheadRules ? '<= 2x channel data (judged on RSS - empty)' : '<= 2x channel data (whole RSS)';
+  row(`RSS, ${memory.clips} clips loaded: empty / loaded (MB)`,
+    `${fmt(memory.rssEmpty / 1e6)} / ${fmt(memory.rssLoaded / 1e6)}`,
     `channel data ${fmt(channel / 1e6)}`,
-    `${x(memory.rssLoaded / channel, 2)} / ${x(memory.rssFrames / channel, 2)}`,
-    overheadRules ? '<= 2x channel data (judged on RSS - empty)' : '<= 2x channel data (whole RSS)',
-    verdictOf(judgedRatio <= 2));
+    `${x(memory.rssEmpty / channel, 2)} / ${x(memory.rssLoaded / channel, 2)}`,
+    goalText, verdictOf(judged(memory.rssLoaded) <= 2));
+  row(`RSS after every frame served, frame cache ${memory.cacheMb} MiB (MB)`, fmt(memory.rssFrames / 1e6), '',
+    x(memory.rssFrames / channel, 2), goalText, verdictOf(judged(memory.rssFrames) <= 2));
   row('  RSS above the empty daemon: loaded / all frames served', '', '',
     `${x((memory.rssLoaded - memory.rssEmpty) / channel, 2)} / ${x((memory.rssFrames - memory.rssEmpty) / channel, 2)}`, '', '');
   if (memory.rssFramesDefaultCache !== null)
