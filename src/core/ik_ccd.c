@@ -24,7 +24,9 @@
  * O(p²). The turn between two directions is the half-vector quaternion
  * (turn_between), with no trigonometry; an unlimited pivot's turn is undone
  * by nothing and needs no saved state. The eager sweep it replaced stays
- * (sweep_reference) for tests that compare the two.
+ * (sweep_reference) for tests that compare the two. Chains of at most
+ * SHORT_PIVOTS pivots without limits take solve_short, which leaves the
+ * base pivot's turn to the target (see there).
  */
 #include "ik_internal.h"
 
@@ -380,6 +382,235 @@ static void solve_unlimited(ik_chain *chain, const double target_in[3], int max_
     result->reached = error <= tolerance;
 }
 
+/* ======================================================================
+ * short chains without limits: the base pivot's turn moves the target
+ *
+ * CCD without limits is the same algorithm in any frame turned about the
+ * base point Z_0 (Z_0 never moves, nothing before pivot 0 turns), so the
+ * turn at pivot 0 is not applied to the chain: the chain stays in a
+ * WORKING frame and the target is turned back instead, T' - Z_0 =
+ * R_0⁻¹ (T - Z_0), which is |T - Z_0| along the direction R_0 turned onto
+ * the target's (a_0 below). The working frame's rotation from the world
+ * frame, G, takes R_0 on the right each sweep; the world rotation of body
+ * m is G·W_m, and W_0 = I for good. A sweep then turns pivots p-1 .. 1 in
+ * the working frame, and needs:
+ *  - the distances r_i = |end - Z_i| at each turn, a scalar recurrence:
+ *    turning pivot i lays the end along u_i (the unit direction from Z_i
+ *    to the target) at its distance r_i, so at pivot i - 1 the end is at
+ *    a_{i-1} = c_{i-1} + r_i u_i from Z_{i-1} (c_m = Z_{m+1} - Z_m, whose
+ *    length L_m is the input pose's) and
+ *        r_{i-1}² = L_{i-1}² + r_i² + 2 r_i (c_{i-1}·u_i),  r_{p-1} = L_{p-1};
+ *    the pivots hold still through a sweep, so every u_i is known at its
+ *    start, and the error after it is | |T - Z_0| - r_0 | (the end lies
+ *    on the ray from Z_0 through the target);
+ *  - the links c_i .. c_{p-2} turned by each turn (the least rotation
+ *    from a_i to u_i, applied to a vector v as the two reflections
+ *        v + (2 (a·v) / r) u - (h·v) h / (r (r + a·u)),  h = a + r u,
+ *    no square root), the last link from the end: c_{p-1} = a_0 -
+ *    (Z_{p-1} - Z_0);
+ *  - the turns as quaternions only for the rotations, composed off the
+ *    chain of dependent steps: D_i = (a_i × u_i, r_i + a_i·u_i) / (2 r_i),
+ *    of length cos(θ_i / 2) <= 1, so the products W_m = D_1 ⋯ D_m · W_m
+ *    and G = G·D_0 shrink and are normalised once at the end (and when
+ *    one is about to underflow).
+ * Each sweep's dependent steps are the p - 1 square roots of the
+ * recurrence and one for the last pivot's distance to the target, where
+ * the deferred sweep had two per turn and a chain of quaternion products
+ * before the next sweep could start. The
+ * link rotations are O(p²) per sweep, so this is for chains of at most
+ * SHORT_PIVOTS pivots; a zero distance (an end or a target on a pivot)
+ * hands the solve to the general sweep. Same turns in the same order as
+ * ik_ccd_sweep (the test of test_ik_ccd.c compares both with the eager
+ * sweep).
+ * ====================================================================== */
+enum { SHORT_PIVOTS = 8 };
+
+/* The pose of the working state: body_rotations = G·W_m (unit), points
+ * from them (Z_{m+1} = Z_m + W_m·(Z0_{m+1} - Z0_m)), the end included. */
+static void short_pose(ik_chain *chain, const double g[4], const double (*w)[4])
+{
+    int p = chain->pivot_count;
+    for (int m = 0; m < p; m++) {
+        double *q = chain->body_rotations + 4 * m, link[3];
+        if (m == 0)
+            quat_copy(q, g);
+        else
+            quat_mul(q, g, w[m]);
+        double n2 = q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3], s = 1.0 / sqrt(n2);
+        q[0] *= s;
+        q[1] *= s;
+        q[2] *= s;
+        q[3] *= s;
+        quat_rotate(link, q, chain->links0 + 3 * m);
+        vec3_add(chain->points + 3 * (m + 1), chain->points + 3 * m, link);
+    }
+}
+
+/* The rest of a solve by the general sweep, from iteration `iteration`. */
+static void general_sweeps(ik_chain *chain, const double target[3], int iteration,
+                           int max_iterations, double tolerance, ik_result *result)
+{
+    for (; iteration < max_iterations; iteration++) {
+        ik_ccd_sweep(chain, target);
+        if (ik_record(chain, target, iteration, tolerance, result))
+            return;
+    }
+}
+
+static void solve_short(ik_chain *chain, const double target[3], int max_iterations,
+                        double tolerance, ik_result *result)
+{
+    const int p = chain->pivot_count;
+    const double *z0 = chain->points;
+    const double stall = 1e-14 * (chain->length > 0.0 ? chain->length : 1.0);
+    double c[SHORT_PIVOTS][3];       /* links, working frame */
+    double w[SHORT_PIVOTS][4];       /* W_m, working frame (w[0] unused: I) */
+    double d[SHORT_PIVOTS][4];       /* this sweep's turns D_i */
+    double u[SHORT_PIVOTS][3];       /* unit Z_i → target */
+    double r[SHORT_PIVOTS];          /* |end - Z_i| at pivot i's turn */
+    double g[4] = {0.0, 0.0, 0.0, 1.0};
+    double tw[3];                    /* target - Z_0, working frame */
+    vec3_sub(tw, target, z0);
+    const double reach = vec3_length(tw);
+    for (int m = 0; m < p; m++) {
+        vec3_copy(c[m], chain->links0 + 3 * m);
+        quat_identity(w[m]);
+    }
+    double error = result->error;
+    int iteration = 0;
+    if (!(reach >= 1e-12)) {
+        general_sweeps(chain, target, 0, max_iterations, tolerance, result);
+        return;
+    }
+    const double inverse_reach = 1.0 / reach;
+    while (iteration < max_iterations) {
+        /* the target's direction from each pivot (they hold still) */
+        double at[3] = {0.0, 0.0, 0.0}; /* Z_i - Z_0 */
+        bool degenerate = false;
+        vec3_scale(u[0], tw, inverse_reach);
+        for (int i = 1; i < p; i++) {
+            vec3_add(at, at, c[i - 1]);
+            double b[3];
+            vec3_sub(b, tw, at);
+            double bb = vec3_dot(b, b);
+            degenerate |= !(bb >= 1e-24);
+            vec3_scale(u[i], b, 1.0 / sqrt(bb));
+        }
+        /* the distances, end to base, from the links' own lengths (which
+         * rounding moves off L_m): the turns below are rotations only when
+         * r_i is |a_i| */
+        double x_last = vec3_dot(c[p - 1], c[p - 1]);
+        r[p - 1] = sqrt(x_last);
+        double inverse_last = r[p - 1] * (1.0 / x_last), inverse_r0 = inverse_last;
+        degenerate |= !(r[p - 1] >= 1e-12);
+        for (int i = p - 2; i >= 0; i--) {
+            double x = vec3_dot(c[i], c[i]) + r[i + 1] * (r[i + 1] + 2.0 * vec3_dot(c[i], u[i + 1]));
+            x = x > 0.0 ? x : 0.0;
+            r[i] = sqrt(x);
+            degenerate |= !(r[i] >= 1e-12);
+            if (i == 0)
+                inverse_r0 = r[0] * (1.0 / x); /* the division beside the root */
+        }
+        if (degenerate) {
+            /* an end or the target on a pivot: no direction to turn to */
+            short_pose(chain, g, w);
+            result->error = error;
+            general_sweeps(chain, target, iteration, max_iterations, tolerance, result);
+            return;
+        }
+        /* the turns, end to base */
+        double a0[3] = {0.0, 0.0, 0.0};
+        for (int i = p - 1; i >= 0; i--) {
+            double a[3];
+            if (i == p - 1) {
+                vec3_copy(a, c[p - 1]);
+            } else {
+                a[0] = c[i][0] + r[i + 1] * u[i + 1][0];
+                a[1] = c[i][1] + r[i + 1] * u[i + 1][1];
+                a[2] = c[i][2] + r[i + 1] * u[i + 1][2];
+            }
+            double au = vec3_dot(a, u[i]), cosine_r = r[i] + au; /* r (1 + cos θ) */
+            if (cosine_r >= 0.5e-8 * r[i]) {
+                double inverse_r;
+                double z = 0.0; /* 1 / (r (r + a·u)) */
+                if (i == 0 || i == p - 1) {
+                    inverse_r = i == 0 ? inverse_r0 : inverse_last;
+                } else {
+                    z = 1.0 / (r[i] * cosine_r);
+                    inverse_r = z * cosine_r;
+                }
+                double half = 0.5 * inverse_r;
+                d[i][0] = (a[1] * u[i][2] - a[2] * u[i][1]) * half;
+                d[i][1] = (a[2] * u[i][0] - a[0] * u[i][2]) * half;
+                d[i][2] = (a[0] * u[i][1] - a[1] * u[i][0]) * half;
+                d[i][3] = cosine_r * half;
+                if (i > 0 && i < p - 1) {
+                    double h[3], twice = 2.0 * inverse_r;
+                    h[0] = a[0] + r[i] * u[i][0];
+                    h[1] = a[1] + r[i] * u[i][1];
+                    h[2] = a[2] + r[i] * u[i][2];
+                    for (int m = i; m < p - 1; m++) {
+                        double *v = c[m];
+                        double along = twice * vec3_dot(a, v), across = z * vec3_dot(h, v);
+                        v[0] += along * u[i][0] - across * h[0];
+                        v[1] += along * u[i][1] - across * h[1];
+                        v[2] += along * u[i][2] - across * h[2];
+                    }
+                }
+            } else {
+                /* within 0.01° of a half turn: no half vector */
+                quat_from_to(d[i], a, u[i]);
+                for (int m = i; m < p - 1 && i > 0; m++)
+                    quat_rotate(c[m], d[i], c[m]);
+            }
+            if (i == 0)
+                vec3_copy(a0, a);
+        }
+        /* the last link from the end, the rotations, the target */
+        double at_last[3] = {0.0, 0.0, 0.0};
+        for (int m = 0; m < p - 1; m++)
+            vec3_add(at_last, at_last, c[m]);
+        vec3_sub(c[p - 1], a0, at_last);
+        if (p > 1) {
+            double carry[4];
+            quat_copy(carry, d[1]);
+            for (int m = 1; m < p; m++) {
+                if (m > 1)
+                    quat_mul(carry, carry, d[m]);
+                quat_mul(w[m], carry, w[m]);
+            }
+        }
+        quat_mul(g, g, d[0]);
+        vec3_scale(tw, a0, reach * inverse_r0);
+        /* the products only shrink (|D_i| <= 1), W_{p-1} the most */
+        double wn = vec3_dot(w[p - 1], w[p - 1]) + w[p - 1][3] * w[p - 1][3];
+        double gn = vec3_dot(g, g) + g[3] * g[3];
+        if (!(wn >= 1e-100 && gn >= 1e-100)) {
+            quat_normalize(g, g);
+            for (int m = 1; m < p; m++)
+                quat_normalize(w[m], w[m]);
+        }
+        double previous = error;
+        error = fabs(reach - r[0]);
+        bool final = iteration + 1 == max_iterations;
+        bool stop = error <= tolerance || (iteration > 0 && fabs(previous - error) <= stall);
+        if (stop || final) {
+            /* the end the output pose has, from the rotations, decides */
+            short_pose(chain, g, w);
+            error = vec3_distance(chain->points + 3 * p, target);
+            stop = error <= tolerance || (iteration > 0 && fabs(previous - error) <= stall);
+        }
+        if (result->trace)
+            result->trace[iteration] = error;
+        iteration++;
+        if (stop || final)
+            break;
+    }
+    result->iterations = iteration;
+    result->error = error;
+    result->reached = error <= tolerance;
+}
+
 void ik_solve_ccd(ik_chain *chain, const ik_options *options, const double target[3],
                   int max_iterations, double tolerance, ik_result *result)
 {
@@ -388,6 +619,10 @@ void ik_solve_ccd(ik_chain *chain, const ik_options *options, const double targe
     bool limited = false;
     for (int i = 0; i < chain->pivot_count; i++)
         limited |= chain->pivot_limit[i] != NULL;
+    if (!limited && !chain->reference_sweep && chain->pivot_count <= SHORT_PIVOTS) {
+        solve_short(chain, target, max_iterations, tolerance, result);
+        return;
+    }
     if (!limited && !chain->reference_sweep) {
         solve_unlimited(chain, target, max_iterations, tolerance, result);
         return;
