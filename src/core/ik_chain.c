@@ -52,6 +52,9 @@ void ik_chain_free(ik_chain *chain)
     free(chain->joint_body);
     free(chain->local_joints);
     free(chain->changed_joints);
+    free(chain->moving_roots);
+    free(chain->root_translates);
+    free(chain->root_rotates);
     free(chain->global_positions);
     free(chain->global_orientations);
     free(chain->points);
@@ -266,6 +269,27 @@ int ik_chain_new(const bvh_clip *clip, int start_joint, int end_joint, ik_chain 
             chain->changed_joints[chain->changed_count++] = j;
     }
     free(needed);
+    /* the changed roots a solve may move: what their channels can carry */
+    chain->moving_roots = malloc((size_t)chain->changed_count * sizeof(int));
+    chain->root_translates = malloc((size_t)chain->changed_count * sizeof(bool));
+    chain->root_rotates = malloc((size_t)chain->changed_count * sizeof(bool));
+    if (!chain->moving_roots || !chain->root_translates || !chain->root_rotates) {
+        ik_chain_free(chain);
+        return bvhd_error_set(err, BVHD_E_NOMEM, 0, 0, "out of memory");
+    }
+    for (int k = 0; k < chain->changed_count; k++) {
+        int j = chain->changed_joints[k];
+        if (clip->joints[j].parent >= 0 || chain->joint_body[j] < 0)
+            continue;
+        int axes = 0;
+        for (int c = 0; c < clip->joints[j].channel_count; c++)
+            if (clip->joints[j].channels[c] < BVH_XROTATION)
+                axes |= 1 << clip->joints[j].channels[c];
+        int r = chain->moving_root_count++;
+        chain->moving_roots[r] = j;
+        chain->root_translates[r] = axes == 7;
+        chain->root_rotates[r] = bvh_joint_rotates_fully(&clip->joints[j]);
+    }
     int first = chain->local_joints[0], last = chain->local_joints[chain->local_count - 1];
     chain->memo_first = first;
     chain->memo_count = last - first + 1;
@@ -426,15 +450,6 @@ bool ik_record(const ik_chain *chain, const double target[3], int iteration, dou
     return result->reached || stalled;
 }
 
-void ik_frame_world(const ik_chain *chain, int joint, double out[4])
-{
-    int body = chain->joint_body[joint];
-    const double *q = chain->global_orientations + 4 * joint;
-    if (body < 0)
-        quat_copy(out, q);
-    else
-        quat_mul(out, chain->body_rotations + 4 * body, q);
-}
 
 /* ---- limits stated in a reference frame (ik.h, ik_limit part 3) ---- */
 
@@ -676,6 +691,22 @@ void ik_limit_all(ik_chain *chain)
  * the solve
  * ====================================================================== */
 
+/* dst = q scaled to unit length. An output rotation is a product of unit
+ * quaternions, within rounding of unit length, where one Newton step for
+ * 1/|q|, s = (3 - |q|²) / 2, is exact to rounding (|q|² - 1 = e leaves an
+ * error of 3e²/8, below 1e-16 for |e| < 1e-8) without a square root or a
+ * division; anything farther off takes quat_normalize. */
+static void unit_quat(double dst[4], const double q[4])
+{
+    double n2 = q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3];
+    if (!(fabs(n2 - 1.0) < 1e-8)) {
+        quat_normalize(dst, q);
+        return;
+    }
+    double s = 0.5 * (3.0 - n2);
+    dst[0] = q[0] * s; dst[1] = q[1] * s; dst[2] = q[2] * s; dst[3] = q[3] * s;
+}
+
 /* The chain's state in the input pose: FK of the chain-local joints only
  * (fk_pose's step, parents first), the path length, the points Z0 and the
  * links. Skipped when the pose is the one of the last call (the memo). */
@@ -820,9 +851,9 @@ int ik_solve(ik_chain *chain, const ik_options *options, const double *in_rotati
             double inv[4];
             quat_conjugate(inv, previous_world);
             quat_mul(out_rotations + 4 * j, inv, qj);
-            quat_normalize(out_rotations + 4 * j, out_rotations + 4 * j);
+            unit_quat(out_rotations + 4 * j, out_rotations + 4 * j);
         } else if (parent < 0) {
-            quat_normalize(out_rotations + 4 * j, qj);
+            unit_quat(out_rotations + 4 * j, qj);
             int body = chain->joint_body[j];
             if (body >= 0) {
                 double rel[3];
@@ -835,28 +866,24 @@ int ik_solve(ik_chain *chain, const ik_options *options, const double *in_rotati
             ik_frame_world(chain, parent, qp);
             quat_conjugate(inv, qp);
             quat_mul(out_rotations + 4 * j, inv, qj);
-            quat_normalize(out_rotations + 4 * j, out_rotations + 4 * j);
+            unit_quat(out_rotations + 4 * j, out_rotations + 4 * j);
         }
         previous = j;
         quat_copy(previous_world, qj);
     }
     /* a moved root must have channels that can carry the move */
-    for (int k = 0; k < chain->changed_count; k++) {
-        int j = chain->changed_joints[k];
-        if (clip->joints[j].parent >= 0 || chain->joint_body[j] < 0)
+    for (int k = 0; k < chain->moving_root_count; k++) {
+        int j = chain->moving_roots[k];
+        if (chain->root_translates[k] && chain->root_rotates[k])
             continue;
-        int axes = 0;
-        for (int c = 0; c < clip->joints[j].channel_count; c++)
-            if (clip->joints[j].channels[c] < BVH_XROTATION)
-                axes |= 1 << clip->joints[j].channels[c];
         double moved = vec3_distance(out_translations + 3 * j, in_translations + 3 * j);
-        if (axes != 7 && moved > 1e-9 * (chain->length > 0 ? chain->length : 1.0))
+        if (!chain->root_translates[k] && moved > 1e-9 * (chain->length > 0 ? chain->length : 1.0))
             return bvhd_error_set(err, BVHD_E_ARGUMENT, 0, 0,
                                   "the chain moves root '%s', which has no position channels",
                                   clip->joints[j].name);
         double dot = fabs(vec3_dot(out_rotations + 4 * j, in_rotations + 4 * j) +
                           out_rotations[4 * j + 3] * in_rotations[4 * j + 3]);
-        if (!bvh_joint_rotates_fully(&clip->joints[j]) && dot < 1.0 - 1e-12)
+        if (!chain->root_rotates[k] && dot < 1.0 - 1e-12)
             return bvhd_error_set(err, BVHD_E_ARGUMENT, 0, 0,
                                   "the chain turns root '%s', which has no rotation channels",
                                   clip->joints[j].name);

@@ -31,6 +31,10 @@ struct ik_chain {
     int *local_joints;       /* ancestors, in clip order (parents first); FK runs on these only */
     int changed_count;       /* joints whose local rotation a solve may change: those whose */
     int *changed_joints;     /* frame is on another body than their parent's (roots: than -1) */
+    int moving_root_count;   /* changed roots on a body (the solve may move and turn them), */
+    int *moving_roots;       /* and whether their channels can carry that: */
+    bool *root_translates;   /* all three position channels */
+    bool *root_rotates;      /* a full rotation (bvh_joint_rotates_fully) */
     double length;           /* path length in the input pose */
 
     /* The input pose the state below was computed from, so a solve on the
@@ -116,7 +120,15 @@ bool ik_hinge_axis(const ik_chain *chain, int i, double axis[3]);
 
 /* World rotation of a joint's frame under the current body rotations:
  * W_body · Q_joint (Q from the input pose), or Q_joint on the fixed side. */
-void ik_frame_world(const ik_chain *chain, int joint, double out[4]);
+static inline void ik_frame_world(const ik_chain *chain, int joint, double out[4])
+{
+    int body = chain->joint_body[joint];
+    const double *q = chain->global_orientations + 4 * joint;
+    if (body < 0)
+        quat_copy(out, q);
+    else
+        quat_mul(out, chain->body_rotations + 4 * body, q);
+}
 
 /* Clamp pivot i's local rotation into its limit (if any), turning the
  * bodies from i on to match. Returns true when it changed anything. */
