@@ -457,19 +457,49 @@ static void general_sweeps(ik_chain *chain, const double target[3], int iteratio
     }
 }
 
+/* Compose `count` sweeps' turns (turns[s][i] = D_i of sweep s, in order)
+ * into the working rotations: W_m = D_1 ⋯ D_m · W_m (m >= 1) and
+ * G = G · D_0 per sweep. The products only shrink (|D_i| <= 1, W_{p-1}
+ * the most): rescaled to unit length before they could underflow. */
+static void short_compose(int p, double (*w)[4], double g[4], double (*turns)[SHORT_PIVOTS][4],
+                          int count)
+{
+    for (int s = 0; s < count; s++) {
+        const double (*d)[4] = (const double (*)[4])turns[s];
+        double carry[4];
+        for (int m = 1; m < p; m++) {
+            if (m == 1)
+                quat_copy(carry, d[1]);
+            else
+                quat_mul(carry, carry, d[m]);
+            quat_mul(w[m], carry, w[m]);
+        }
+        quat_mul(g, g, d[0]);
+    }
+    double wn = vec3_dot(w[p - 1], w[p - 1]) + w[p - 1][3] * w[p - 1][3];
+    double gn = vec3_dot(g, g) + g[3] * g[3];
+    if (!(wn >= 1e-100 && gn >= 1e-100)) {
+        quat_normalize(g, g);
+        for (int m = 1; m < p; m++)
+            quat_normalize(w[m], w[m]);
+    }
+}
+
 static void solve_short(ik_chain *chain, const double target[3], int max_iterations,
                         double tolerance, ik_result *result)
 {
+    enum { CHUNK = 16 };                /* sweeps whose turns wait to be composed */
     const int p = chain->pivot_count;
     const double *z0 = chain->points;
     const double stall = 1e-14 * (chain->length > 0.0 ? chain->length : 1.0);
-    double c[SHORT_PIVOTS][3];       /* links, working frame */
-    double w[SHORT_PIVOTS][4];       /* W_m, working frame (w[0] unused: I) */
-    double d[SHORT_PIVOTS][4];       /* this sweep's turns D_i */
-    double u[SHORT_PIVOTS][3];       /* unit Z_i → target */
-    double r[SHORT_PIVOTS];          /* |end - Z_i| at pivot i's turn */
+    double c[SHORT_PIVOTS][3];          /* links, working frame */
+    double w[SHORT_PIVOTS][4];          /* W_m, working frame (w[0] unused: I) */
+    double turns[CHUNK][SHORT_PIVOTS][4]; /* the turns D_i of the last sweeps */
+    double u[SHORT_PIVOTS][3];          /* unit Z_i → target */
+    double r[SHORT_PIVOTS];             /* |end - Z_i| at pivot i's turn */
+    double inverse_x[SHORT_PIVOTS];     /* 1 / r_i² */
     double g[4] = {0.0, 0.0, 0.0, 1.0};
-    double tw[3];                    /* target - Z_0, working frame */
+    double tw[3];                       /* target - Z_0, working frame */
     vec3_sub(tw, target, z0);
     const double reach = vec3_length(tw);
     for (int m = 0; m < p; m++) {
@@ -477,14 +507,15 @@ static void solve_short(ik_chain *chain, const double target[3], int max_iterati
         quat_identity(w[m]);
     }
     double error = result->error;
-    int iteration = 0;
+    int iteration = 0, pending = 0;
     if (!(reach >= 1e-12)) {
         general_sweeps(chain, target, 0, max_iterations, tolerance, result);
         return;
     }
     const double inverse_reach = 1.0 / reach;
     while (iteration < max_iterations) {
-        /* the target's direction from each pivot (they hold still) */
+        /* the target's direction from each pivot (they hold still); the
+         * divisions beside the square roots, not after them */
         double at[3] = {0.0, 0.0, 0.0}; /* Z_i - Z_0 */
         bool degenerate = false;
         vec3_scale(u[0], tw, inverse_reach);
@@ -494,25 +525,23 @@ static void solve_short(ik_chain *chain, const double target[3], int max_iterati
             vec3_sub(b, tw, at);
             double bb = vec3_dot(b, b);
             degenerate |= !(bb >= 1e-24);
-            vec3_scale(u[i], b, 1.0 / sqrt(bb));
+            vec3_scale(u[i], b, sqrt(bb) * (1.0 / bb));
         }
         /* the distances, end to base, from the links' own lengths (which
          * rounding moves off L_m): the turns below are rotations only when
          * r_i is |a_i| */
-        double x_last = vec3_dot(c[p - 1], c[p - 1]);
-        r[p - 1] = sqrt(x_last);
-        double inverse_last = r[p - 1] * (1.0 / x_last), inverse_r0 = inverse_last;
-        degenerate |= !(r[p - 1] >= 1e-12);
-        for (int i = p - 2; i >= 0; i--) {
-            double x = vec3_dot(c[i], c[i]) + r[i + 1] * (r[i + 1] + 2.0 * vec3_dot(c[i], u[i + 1]));
+        for (int i = p - 1; i >= 0; i--) {
+            double x = vec3_dot(c[i], c[i]);
+            if (i < p - 1)
+                x += r[i + 1] * (r[i + 1] + 2.0 * vec3_dot(c[i], u[i + 1]));
             x = x > 0.0 ? x : 0.0;
             r[i] = sqrt(x);
+            inverse_x[i] = 1.0 / x;
             degenerate |= !(r[i] >= 1e-12);
-            if (i == 0)
-                inverse_r0 = r[0] * (1.0 / x); /* the division beside the root */
         }
         if (degenerate) {
             /* an end or the target on a pivot: no direction to turn to */
+            short_compose(p, w, g, turns, pending);
             short_pose(chain, g, w);
             result->error = error;
             general_sweeps(chain, target, iteration, max_iterations, tolerance, result);
@@ -520,6 +549,7 @@ static void solve_short(ik_chain *chain, const double target[3], int max_iterati
         }
         /* the turns, end to base */
         double a0[3] = {0.0, 0.0, 0.0};
+        double (*d)[4] = turns[pending++];
         for (int i = p - 1; i >= 0; i--) {
             double a[3];
             if (i == p - 1) {
@@ -530,22 +560,16 @@ static void solve_short(ik_chain *chain, const double target[3], int max_iterati
                 a[2] = c[i][2] + r[i + 1] * u[i + 1][2];
             }
             double au = vec3_dot(a, u[i]), cosine_r = r[i] + au; /* r (1 + cos θ) */
+            double inverse_r = r[i] * inverse_x[i];
             if (cosine_r >= 0.5e-8 * r[i]) {
-                double inverse_r;
-                double z = 0.0; /* 1 / (r (r + a·u)) */
-                if (i == 0 || i == p - 1) {
-                    inverse_r = i == 0 ? inverse_r0 : inverse_last;
-                } else {
-                    z = 1.0 / (r[i] * cosine_r);
-                    inverse_r = z * cosine_r;
-                }
                 double half = 0.5 * inverse_r;
                 d[i][0] = (a[1] * u[i][2] - a[2] * u[i][1]) * half;
                 d[i][1] = (a[2] * u[i][0] - a[0] * u[i][2]) * half;
                 d[i][2] = (a[0] * u[i][1] - a[1] * u[i][0]) * half;
                 d[i][3] = cosine_r * half;
                 if (i > 0 && i < p - 1) {
-                    double h[3], twice = 2.0 * inverse_r;
+                    /* z = 1 / (r (r + a·u)) = 1 / (r² + r a·u) */
+                    double z = 1.0 / (r[i] * r[i] + r[i] * au), h[3], twice = 2.0 * inverse_r;
                     h[0] = a[0] + r[i] * u[i][0];
                     h[1] = a[1] + r[i] * u[i][1];
                     h[2] = a[2] + r[i] * u[i][2];
@@ -566,29 +590,15 @@ static void solve_short(ik_chain *chain, const double target[3], int max_iterati
             if (i == 0)
                 vec3_copy(a0, a);
         }
-        /* the last link from the end, the rotations, the target */
+        /* the last link from the end; the target turned back */
         double at_last[3] = {0.0, 0.0, 0.0};
         for (int m = 0; m < p - 1; m++)
             vec3_add(at_last, at_last, c[m]);
         vec3_sub(c[p - 1], a0, at_last);
-        if (p > 1) {
-            double carry[4];
-            quat_copy(carry, d[1]);
-            for (int m = 1; m < p; m++) {
-                if (m > 1)
-                    quat_mul(carry, carry, d[m]);
-                quat_mul(w[m], carry, w[m]);
-            }
-        }
-        quat_mul(g, g, d[0]);
-        vec3_scale(tw, a0, reach * inverse_r0);
-        /* the products only shrink (|D_i| <= 1), W_{p-1} the most */
-        double wn = vec3_dot(w[p - 1], w[p - 1]) + w[p - 1][3] * w[p - 1][3];
-        double gn = vec3_dot(g, g) + g[3] * g[3];
-        if (!(wn >= 1e-100 && gn >= 1e-100)) {
-            quat_normalize(g, g);
-            for (int m = 1; m < p; m++)
-                quat_normalize(w[m], w[m]);
+        vec3_scale(tw, a0, reach * (r[0] * inverse_x[0]));
+        if (pending == CHUNK) {
+            short_compose(p, w, g, turns, pending);
+            pending = 0;
         }
         double previous = error;
         error = fabs(reach - r[0]);
@@ -596,6 +606,8 @@ static void solve_short(ik_chain *chain, const double target[3], int max_iterati
         bool stop = error <= tolerance || (iteration > 0 && fabs(previous - error) <= stall);
         if (stop || final) {
             /* the end the output pose has, from the rotations, decides */
+            short_compose(p, w, g, turns, pending);
+            pending = 0;
             short_pose(chain, g, w);
             error = vec3_distance(chain->points + 3 * p, target);
             stop = error <= tolerance || (iteration > 0 && fabs(previous - error) <= stall);
