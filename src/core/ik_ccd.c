@@ -514,9 +514,13 @@ static void solve_short(ik_chain *chain, const double target[3], int max_iterati
     }
     const double inverse_reach = 1.0 / reach;
     while (iteration < max_iterations) {
-        /* the target's direction from each pivot (they hold still); the
-         * divisions beside the square roots, not after them */
+        /* the target's direction from each pivot (they hold still), u_i =
+         * b_i / |b_i|, b_i = target - Z_i, with the division beside the
+         * square root; the recurrence needs c_{i-1}·u_i = (c_{i-1}·b_i)/|b_i|,
+         * so the dot product does not wait for u_i */
         double at[3] = {0.0, 0.0, 0.0}; /* Z_i - Z_0 */
+        double along[SHORT_PIVOTS];     /* c_{i-1}·b_i */
+        double inverse_b[SHORT_PIVOTS]; /* 1 / |b_i| */
         bool degenerate = false;
         vec3_scale(u[0], tw, inverse_reach);
         for (int i = 1; i < p; i++) {
@@ -525,77 +529,76 @@ static void solve_short(ik_chain *chain, const double target[3], int max_iterati
             vec3_sub(b, tw, at);
             double bb = vec3_dot(b, b);
             degenerate |= !(bb >= 1e-24);
-            vec3_scale(u[i], b, sqrt(bb) * (1.0 / bb));
+            along[i] = vec3_dot(c[i - 1], b);
+            inverse_b[i] = sqrt(bb) * (1.0 / bb);
+            vec3_scale(u[i], b, inverse_b[i]);
         }
         /* the distances, end to base, from the links' own lengths (which
          * rounding moves off L_m): the turns below are rotations only when
-         * r_i is |a_i| */
+         * r_i is |a_i|. A negative x (rounding, r_i ~ 0) gives a NaN r_i,
+         * which the zero-distance test catches with the zero. */
         for (int i = p - 1; i >= 0; i--) {
             double x = vec3_dot(c[i], c[i]);
             if (i < p - 1)
-                x += r[i + 1] * (r[i + 1] + 2.0 * vec3_dot(c[i], u[i + 1]));
-            x = x > 0.0 ? x : 0.0;
+                x += r[i + 1] * r[i + 1] + (2.0 * r[i + 1] * along[i + 1]) * inverse_b[i + 1];
             r[i] = sqrt(x);
             inverse_x[i] = 1.0 / x;
             degenerate |= !(r[i] >= 1e-12);
         }
+        /* the end's offset a_i from each pivot at its turn (the links are
+         * turned only by turns at or before their own pivot, which come
+         * after it) and r_i (1 + cos θ_i), θ_i the turn's angle */
+        double a[SHORT_PIVOTS][3], cosine_r[SHORT_PIVOTS];
+        vec3_copy(a[p - 1], c[p - 1]);
+        for (int i = 0; i < p - 1; i++) {
+            a[i][0] = c[i][0] + r[i + 1] * u[i + 1][0];
+            a[i][1] = c[i][1] + r[i + 1] * u[i + 1][1];
+            a[i][2] = c[i][2] + r[i + 1] * u[i + 1][2];
+        }
+        for (int i = 0; i < p; i++) {
+            cosine_r[i] = r[i] + vec3_dot(a[i], u[i]);
+            /* within 0.01° of a half turn the half vector has no direction */
+            degenerate |= !(cosine_r[i] >= 0.5e-8 * r[i]);
+        }
         if (degenerate) {
-            /* an end or the target on a pivot: no direction to turn to */
+            /* an end or the target on a pivot (no direction to turn to), or
+             * a near half turn: the general sweep from here */
             short_compose(p, w, g, turns, pending);
             short_pose(chain, g, w);
             result->error = error;
             general_sweeps(chain, target, iteration, max_iterations, tolerance, result);
             return;
         }
-        /* the turns, end to base */
-        double a0[3] = {0.0, 0.0, 0.0};
+        /* the turns' quaternions, for the rotations only */
         double (*d)[4] = turns[pending++];
-        for (int i = p - 1; i >= 0; i--) {
-            double a[3];
-            if (i == p - 1) {
-                vec3_copy(a, c[p - 1]);
-            } else {
-                a[0] = c[i][0] + r[i + 1] * u[i + 1][0];
-                a[1] = c[i][1] + r[i + 1] * u[i + 1][1];
-                a[2] = c[i][2] + r[i + 1] * u[i + 1][2];
+        for (int i = 0; i < p; i++) {
+            double half = 0.5 * r[i] * inverse_x[i]; /* 1 / (2 r) */
+            d[i][0] = (a[i][1] * u[i][2] - a[i][2] * u[i][1]) * half;
+            d[i][1] = (a[i][2] * u[i][0] - a[i][0] * u[i][2]) * half;
+            d[i][2] = (a[i][0] * u[i][1] - a[i][1] * u[i][0]) * half;
+            d[i][3] = cosine_r[i] * half;
+        }
+        /* the links turned by the turns at pivots p-2 .. 1, each by two
+         * reflections: v + (2 a·v / r) u - (h·v) h / (r (r + a·u)) */
+        for (int i = p - 2; i >= 1; i--) {
+            double z = 1.0 / (r[i] * cosine_r[i]), twice = 2.0 * r[i] * inverse_x[i], h[3];
+            h[0] = a[i][0] + r[i] * u[i][0];
+            h[1] = a[i][1] + r[i] * u[i][1];
+            h[2] = a[i][2] + r[i] * u[i][2];
+            for (int m = i; m < p - 1; m++) {
+                double *v = c[m];
+                double toward = twice * vec3_dot(a[i], v), across = z * vec3_dot(h, v);
+                v[0] += toward * u[i][0] - across * h[0];
+                v[1] += toward * u[i][1] - across * h[1];
+                v[2] += toward * u[i][2] - across * h[2];
             }
-            double au = vec3_dot(a, u[i]), cosine_r = r[i] + au; /* r (1 + cos θ) */
-            double inverse_r = r[i] * inverse_x[i];
-            if (cosine_r >= 0.5e-8 * r[i]) {
-                double half = 0.5 * inverse_r;
-                d[i][0] = (a[1] * u[i][2] - a[2] * u[i][1]) * half;
-                d[i][1] = (a[2] * u[i][0] - a[0] * u[i][2]) * half;
-                d[i][2] = (a[0] * u[i][1] - a[1] * u[i][0]) * half;
-                d[i][3] = cosine_r * half;
-                if (i > 0 && i < p - 1) {
-                    /* z = 1 / (r (r + a·u)) = 1 / (r² + r a·u) */
-                    double z = 1.0 / (r[i] * r[i] + r[i] * au), h[3], twice = 2.0 * inverse_r;
-                    h[0] = a[0] + r[i] * u[i][0];
-                    h[1] = a[1] + r[i] * u[i][1];
-                    h[2] = a[2] + r[i] * u[i][2];
-                    for (int m = i; m < p - 1; m++) {
-                        double *v = c[m];
-                        double along = twice * vec3_dot(a, v), across = z * vec3_dot(h, v);
-                        v[0] += along * u[i][0] - across * h[0];
-                        v[1] += along * u[i][1] - across * h[1];
-                        v[2] += along * u[i][2] - across * h[2];
-                    }
-                }
-            } else {
-                /* within 0.01° of a half turn: no half vector */
-                quat_from_to(d[i], a, u[i]);
-                for (int m = i; m < p - 1 && i > 0; m++)
-                    quat_rotate(c[m], d[i], c[m]);
-            }
-            if (i == 0)
-                vec3_copy(a0, a);
         }
         /* the last link from the end; the target turned back */
         double at_last[3] = {0.0, 0.0, 0.0};
         for (int m = 0; m < p - 1; m++)
             vec3_add(at_last, at_last, c[m]);
-        vec3_sub(c[p - 1], a0, at_last);
-        vec3_scale(tw, a0, reach * (r[0] * inverse_x[0]));
+        vec3_sub(c[p - 1], a[0], at_last);
+        vec3_scale(tw, a[0], reach * (r[0] * inverse_x[0]));
         if (pending == CHUNK) {
             short_compose(p, w, g, turns, pending);
             pending = 0;
