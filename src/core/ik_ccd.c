@@ -411,8 +411,8 @@ static void solve_unlimited(ik_chain *chain, const double target_in[3], int max_
  *  - the turns as quaternions only for the rotations, composed off the
  *    chain of dependent steps: D_i = (a_i × u_i, r_i + a_i·u_i) / (2 r_i),
  *    of length cos(θ_i / 2) <= 1, so the products W_m = D_1 ⋯ D_m · W_m
- *    and G = G·D_0 shrink and are normalised once at the end (and when
- *    one is about to underflow).
+ *    and G = G·D_0 shrink; they are composed and normalised every 32 / p
+ *    sweeps (before they could underflow) and at the end.
  * Each sweep's dependent steps are the p - 1 square roots of the
  * recurrence and one for the last pivot's distance to the target, where
  * the deferred sweep had two per turn and a chain of quaternion products
@@ -425,22 +425,20 @@ static void solve_unlimited(ik_chain *chain, const double target_in[3], int max_
  * ====================================================================== */
 enum { SHORT_PIVOTS = 8 };
 
-/* The pose of the working state: body_rotations = G·W_m (unit), points
- * from them (Z_{m+1} = Z_m + W_m·(Z0_{m+1} - Z0_m)), the end included. */
+/* The pose of the working state (G and W_m unit): body_rotations = G·W_m,
+ * points from them (Z_{m+1} = Z_m + W_m·(Z0_{m+1} - Z0_m)), the end
+ * included. */
 static void short_pose(ik_chain *chain, const double g[4], const double (*w)[4])
 {
     int p = chain->pivot_count;
     for (int m = 0; m < p; m++) {
         double *q = chain->body_rotations + 4 * m, link[3];
-        if (m == 0)
+        if (m == 0) {
             quat_copy(q, g);
-        else
+        } else {
             quat_mul(q, g, w[m]);
-        double n2 = q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3], s = 1.0 / sqrt(n2);
-        q[0] *= s;
-        q[1] *= s;
-        q[2] *= s;
-        q[3] *= s;
+            ik_unit_quat(q, q);
+        }
         quat_rotate(link, q, chain->links0 + 3 * m);
         vec3_add(chain->points + 3 * (m + 1), chain->points + 3 * m, link);
     }
@@ -459,8 +457,8 @@ static void general_sweeps(ik_chain *chain, const double target[3], int iteratio
 
 /* Compose `count` sweeps' turns (turns[s][i] = D_i of sweep s, in order)
  * into the working rotations: W_m = D_1 ⋯ D_m · W_m (m >= 1) and
- * G = G · D_0 per sweep. The products only shrink (|D_i| <= 1, W_{p-1}
- * the most): rescaled to unit length before they could underflow. */
+ * G = G · D_0 per sweep, then rescale them to unit length (the products
+ * only shrink: |D_i| <= 1). */
 static void short_compose(int p, double (*w)[4], double g[4], double (*turns)[SHORT_PIVOTS][4],
                           int count)
 {
@@ -476,20 +474,20 @@ static void short_compose(int p, double (*w)[4], double g[4], double (*turns)[SH
         }
         quat_mul(g, g, d[0]);
     }
-    double wn = vec3_dot(w[p - 1], w[p - 1]) + w[p - 1][3] * w[p - 1][3];
-    double gn = vec3_dot(g, g) + g[3] * g[3];
-    if (!(wn >= 1e-100 && gn >= 1e-100)) {
-        quat_normalize(g, g);
-        for (int m = 1; m < p; m++)
-            quat_normalize(w[m], w[m]);
-    }
+    quat_normalize(g, g);
+    for (int m = 1; m < p; m++)
+        quat_normalize(w[m], w[m]);
 }
 
 static void solve_short(ik_chain *chain, const double target[3], int max_iterations,
                         double tolerance, ik_result *result)
 {
-    enum { CHUNK = 16 };                /* sweeps whose turns wait to be composed */
-    const int p = chain->pivot_count;
+    /* sweeps whose turns wait to be composed: each |D_i|² is at least
+     * 0.25e-8 (a nearer half turn goes to the general sweep), so 32
+     * turns shrink a unit product to no less than 5e-275, far above the
+     * smallest double (2.2e-308) */
+    enum { CHUNK = 32 };
+    const int p = chain->pivot_count, chunk = CHUNK / p;
     const double *z0 = chain->points;
     const double stall = 1e-14 * (chain->length > 0.0 ? chain->length : 1.0);
     double c[SHORT_PIVOTS][3];          /* links, working frame */
@@ -569,7 +567,8 @@ static void solve_short(ik_chain *chain, const double target[3], int max_iterati
             general_sweeps(chain, target, iteration, max_iterations, tolerance, result);
             return;
         }
-        /* the turns' quaternions, for the rotations only */
+        /* the turns' quaternions, for the rotations only; |D_i|² =
+         * (1 + cos θ_i) / 2 */
         double (*d)[4] = turns[pending++];
         for (int i = 0; i < p; i++) {
             double half = 0.5 * r[i] * inverse_x[i]; /* 1 / (2 r) */
@@ -599,7 +598,7 @@ static void solve_short(ik_chain *chain, const double target[3], int max_iterati
             vec3_add(at_last, at_last, c[m]);
         vec3_sub(c[p - 1], a[0], at_last);
         vec3_scale(tw, a[0], reach * (r[0] * inverse_x[0]));
-        if (pending == CHUNK) {
+        if (pending == chunk) {
             short_compose(p, w, g, turns, pending);
             pending = 0;
         }

@@ -691,22 +691,6 @@ void ik_limit_all(ik_chain *chain)
  * the solve
  * ====================================================================== */
 
-/* dst = q scaled to unit length. An output rotation is a product of unit
- * quaternions, within rounding of unit length, where one Newton step for
- * 1/|q|, s = (3 - |q|²) / 2, is exact to rounding (|q|² - 1 = e leaves an
- * error of 3e²/8, below 1e-16 for |e| < 1e-8) without a square root or a
- * division; anything farther off takes quat_normalize. */
-static void unit_quat(double dst[4], const double q[4])
-{
-    double n2 = q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3];
-    if (!(fabs(n2 - 1.0) < 1e-8)) {
-        quat_normalize(dst, q);
-        return;
-    }
-    double s = 0.5 * (3.0 - n2);
-    dst[0] = q[0] * s; dst[1] = q[1] * s; dst[2] = q[2] * s; dst[3] = q[3] * s;
-}
-
 /* The chain's state in the input pose: FK of the chain-local joints only
  * (fk_pose's step, parents first), the path length, the points Z0 and the
  * links. Skipped when the pose is the one of the last call (the memo). */
@@ -851,9 +835,9 @@ int ik_solve(ik_chain *chain, const ik_options *options, const double *in_rotati
             double inv[4];
             quat_conjugate(inv, previous_world);
             quat_mul(out_rotations + 4 * j, inv, qj);
-            unit_quat(out_rotations + 4 * j, out_rotations + 4 * j);
+            ik_unit_quat(out_rotations + 4 * j, out_rotations + 4 * j);
         } else if (parent < 0) {
-            unit_quat(out_rotations + 4 * j, qj);
+            ik_unit_quat(out_rotations + 4 * j, qj);
             int body = chain->joint_body[j];
             if (body >= 0) {
                 double rel[3];
@@ -866,7 +850,7 @@ int ik_solve(ik_chain *chain, const ik_options *options, const double *in_rotati
             ik_frame_world(chain, parent, qp);
             quat_conjugate(inv, qp);
             quat_mul(out_rotations + 4 * j, inv, qj);
-            unit_quat(out_rotations + 4 * j, out_rotations + 4 * j);
+            ik_unit_quat(out_rotations + 4 * j, out_rotations + 4 * j);
         }
         previous = j;
         quat_copy(previous_world, qj);

@@ -12,6 +12,8 @@
 #ifndef BVHD_CORE_IK_INTERNAL_H
 #define BVHD_CORE_IK_INTERNAL_H
 
+#include <math.h>
+
 #include "ik.h"
 #include "quat.h"
 
@@ -101,6 +103,22 @@ static inline void ik_turn_deferred(ik_chain *chain, int i, const double dq[4])
     vec3_sub(rel, end, pivot);
     quat_rotate(rel, dq, rel);
     vec3_add(end, pivot, rel);
+}
+
+/* dst = q scaled to unit length, for q within rounding of it (a product of
+ * unit quaternions): there one Newton step for 1/|q|, s = (3 - |q|²) / 2,
+ * is exact to rounding (|q|² - 1 = e leaves an error of 3e²/8, below
+ * 1e-16 for |e| < 1e-8) without a square root or a division; anything
+ * farther off takes quat_normalize. */
+static inline void ik_unit_quat(double dst[4], const double q[4])
+{
+    double n2 = q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3];
+    if (!(fabs(n2 - 1.0) < 1e-8)) {
+        quat_normalize(dst, q);
+        return;
+    }
+    double s = 0.5 * (3.0 - n2);
+    dst[0] = q[0] * s; dst[1] = q[1] * s; dst[2] = q[2] * s; dst[3] = q[3] * s;
 }
 
 /* Recompute Z_1 .. Z_p from the body rotations: Z_{i+1} = Z_i + W_i·(Z0_{i+1} - Z0_i). */

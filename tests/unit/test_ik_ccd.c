@@ -244,6 +244,78 @@ static void test_turn_at_extreme_angles(void **state)
     bvh_clip_free(clip);
 }
 
+/* The short-chain path of an unlimited solve (ik_ccd.c's solve_short)
+ * hands over to the general sweep for a target on the base or on a pivot
+ * and for a (near) half turn, and composes its rotations in chunks of
+ * sweeps: on a straight arm of four unit links up +Y (the bench's arm,
+ * bench/bench_peers.c), for targets that take each of those ways and for
+ * a solve of more sweeps than a chunk, the same solve as the eager sweep
+ * within test_ik_ccd's bars. */
+static void test_short_chain_handovers_match_eager_sweep(void **state)
+{
+    (void)state;
+    bvh_clip *clip = support_parse_text(
+        "HIERARCHY\nROOT J0\n{\nOFFSET 0 0 0\nCHANNELS 6 Xposition Yposition Zposition "
+        "Zrotation Xrotation Yrotation\nJOINT J1\n{\nOFFSET 0 1 0\nCHANNELS 3 Zrotation "
+        "Xrotation Yrotation\nJOINT J2\n{\nOFFSET 0 1 0\nCHANNELS 3 Zrotation Xrotation "
+        "Yrotation\nJOINT J3\n{\nOFFSET 0 1 0\nCHANNELS 3 Zrotation Xrotation Yrotation\n"
+        "End Site\n{\nOFFSET 0 1 0\n}\n}\n}\n}\n}\nMOTION\nFrames: 1\nFrame Time: 0.1\n"
+        "0 0 0 0 0 0 0 0 0 0 0 0 0 0 0\n");
+    enum { JOINTS = 5 };
+    assert_int_equal(clip->joint_count, JOINTS);
+    ik_chain *chain[2];
+    for (int s = 0; s < 2; s++)
+        assert_int_equal(ik_chain_new(clip, 0, JOINTS - 1, &chain[s], NULL), 0);
+    ik_ccd_use_reference(chain[1], true);
+    double in_r[4 * JOINTS], in_t[3 * JOINTS], out_r[2][4 * JOINTS], out_t[2][3 * JOINTS];
+    double pos[2][3 * JOINTS], ori[4 * JOINTS];
+    assert_int_equal(bvh_clip_frame_pose(clip, 0, in_r, in_t), 0);
+    /* iterations: how many the eager sweep takes (the budget is larger) */
+    static const struct {
+        const char *what;
+        double target[3];
+        int iterations;
+    } cases[] = {
+        {"on the base", {0.0, 0.0, 0.0}, 1},
+        {"on pivot 2", {0.0, 2.0, 0.0}, 1},
+        {"a half turn at the last pivot", {0.0, -3.0, 0.0}, 3},
+        {"near a half turn", {1e-12, -3.0, 0.0}, 3},
+        {"reachable", {1.2, 2.1, -0.7}, 4},
+        {"reachable, tolerance 1e-13", {-0.3, 1.1, 2.3}, 11},
+        {"out of reach (stalls after 21 chunks of sweeps)", {3.0, -4.0, 2.0}, 174},
+        {"folded back", {0.2, -0.5, 0.1}, 3},
+    };
+    for (size_t k = 0; k < sizeof cases / sizeof cases[0]; k++) {
+        ik_options options = {.solver = IK_CCD, .max_iterations = 1000,
+                              .tolerance = k == 5 ? 1e-13 : 0.0};
+        ik_result result[2];
+        for (int s = 0; s < 2; s++) {
+            memset(&result[s], 0, sizeof result[s]);
+            assert_int_equal(ik_solve(chain[s], &options, in_r, in_t, cases[k].target, out_r[s],
+                                      out_t[s], &result[s], NULL), 0);
+            fk_pose(clip, out_r[s], out_t[s], pos[s], ori);
+        }
+        assert_int_equal(result[1].iterations, cases[k].iterations);
+        double length = ik_chain_length(chain[0]);
+        double end_apart = vec3_distance(pos[0] + 3 * (JOINTS - 1), pos[1] + 3 * (JOINTS - 1));
+        double angle = 0.0;
+        for (int j = 0; j < JOINTS; j++) {
+            double a = rotation_angle_deg(out_r[0] + 4 * j, out_r[1] + 4 * j);
+            angle = a > angle ? a : angle;
+        }
+        int extra = abs(result[0].iterations - result[1].iterations);
+        if (extra > 1 || result[0].reached != result[1].reached || !isfinite(end_apart) ||
+            end_apart > 1e-9 * length || !(angle <= (extra ? 1e-4 : 1e-6)))
+            fail_msg("%s: short path %d iterations, error %.17g; eager %d, %.17g; ends %.3g L "
+                     "apart, rotations %.3g deg apart", cases[k].what, result[0].iterations,
+                     result[0].error, result[1].iterations, result[1].error, end_apart / length,
+                     angle);
+    }
+    for (int s = 0; s < 2; s++)
+        ik_chain_free(chain[s]);
+    bvh_clip_free(clip);
+}
+
 /* A chain keeps the state it derived from the last input pose (ik_chain's
  * memo) and skips FK when the next solve's pose is bit for bit the same.
  * Every solver, on a pose that changes between solves (in the same buffer)
@@ -316,6 +388,7 @@ int main(void)
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_deferred_sweep_matches_eager_sweep),
         cmocka_unit_test(test_turn_at_extreme_angles),
+        cmocka_unit_test(test_short_chain_handovers_match_eager_sweep),
         cmocka_unit_test(test_same_pose_memo_is_exact),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
