@@ -12,6 +12,8 @@
 #ifndef BVHD_CORE_IK_INTERNAL_H
 #define BVHD_CORE_IK_INTERNAL_H
 
+#include <math.h>
+
 #include "ik.h"
 #include "quat.h"
 
@@ -31,6 +33,10 @@ struct ik_chain {
     int *local_joints;       /* ancestors, in clip order (parents first); FK runs on these only */
     int changed_count;       /* joints whose local rotation a solve may change: those whose */
     int *changed_joints;     /* frame is on another body than their parent's (roots: than -1) */
+    int moving_root_count;   /* changed roots on a body (the solve may move and turn them), */
+    int *moving_roots;       /* and whether their channels can carry that: */
+    bool *root_translates;   /* all three position channels */
+    bool *root_rotates;      /* a full rotation (bvh_joint_rotates_fully) */
     double length;           /* path length in the input pose */
 
     /* The input pose the state below was computed from, so a solve on the
@@ -99,6 +105,22 @@ static inline void ik_turn_deferred(ik_chain *chain, int i, const double dq[4])
     vec3_add(end, pivot, rel);
 }
 
+/* dst = q scaled to unit length, for q within rounding of it (a product of
+ * unit quaternions): there one Newton step for 1/|q|, s = (3 - |q|²) / 2,
+ * is exact to rounding (|q|² - 1 = e leaves an error of 3e²/8, below
+ * 1e-16 for |e| < 1e-8) without a square root or a division; anything
+ * farther off takes quat_normalize. */
+static inline void ik_unit_quat(double dst[4], const double q[4])
+{
+    double n2 = q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3];
+    if (!(fabs(n2 - 1.0) < 1e-8)) {
+        quat_normalize(dst, q);
+        return;
+    }
+    double s = 0.5 * (3.0 - n2);
+    dst[0] = q[0] * s; dst[1] = q[1] * s; dst[2] = q[2] * s; dst[3] = q[3] * s;
+}
+
 /* Recompute Z_1 .. Z_p from the body rotations: Z_{i+1} = Z_i + W_i·(Z0_{i+1} - Z0_i). */
 void ik_points_from_rotations(ik_chain *chain);
 
@@ -116,7 +138,15 @@ bool ik_hinge_axis(const ik_chain *chain, int i, double axis[3]);
 
 /* World rotation of a joint's frame under the current body rotations:
  * W_body · Q_joint (Q from the input pose), or Q_joint on the fixed side. */
-void ik_frame_world(const ik_chain *chain, int joint, double out[4]);
+static inline void ik_frame_world(const ik_chain *chain, int joint, double out[4])
+{
+    int body = chain->joint_body[joint];
+    const double *q = chain->global_orientations + 4 * joint;
+    if (body < 0)
+        quat_copy(out, q);
+    else
+        quat_mul(out, chain->body_rotations + 4 * body, q);
+}
 
 /* Clamp pivot i's local rotation into its limit (if any), turning the
  * bodies from i on to match. Returns true when it changed anything. */
