@@ -1,6 +1,8 @@
 /* support.c - shared pieces of the API and server tests. */
 #include "support.h"
 
+#include "../fuzz/fuzz_clips.h"
+
 #include <setjmp.h>
 #include <stdarg.h>
 #include <stddef.h>
@@ -65,18 +67,5 @@ const char support_four_bvh[] =
     "MOTION\nFrames: 2\nFrame Time: 0.5\n"
     "0 10 0 0 0 0 0 0 0 0 0 0\n1 10 0 30 0 0 0 0 0 0 0 0\n";
 
-const char support_reach_bvh[] =
-    "HIERARCHY\nROOT Pelvis\n{\n  OFFSET 0 0 0\n"
-    "  CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation\n"
-    "  JOINT Chest\n  {\n    OFFSET 0 8 0\n    CHANNELS 3 Zrotation Xrotation Yrotation\n"
-    "    JOINT UpperArm\n    {\n      OFFSET 3 4 0\n      CHANNELS 3 Zrotation Xrotation Yrotation\n"
-    "      JOINT Forearm\n      {\n        OFFSET 5 0 0\n        CHANNELS 3 Zrotation Xrotation Yrotation\n"
-    "        JOINT Hand\n        {\n          OFFSET 5 0 0\n          CHANNELS 3 Zrotation Xrotation Yrotation\n"
-    "          End Site\n          {\n            OFFSET 2 0 0\n          }\n        }\n      }\n    }\n  }\n"
-    "  JOINT Thigh\n  {\n    OFFSET 1 -1 0\n    CHANNELS 3 Zrotation Xrotation Yrotation\n"
-    "    End Site\n    {\n      OFFSET 0 -10 0\n    }\n  }\n}\n"
-    "MOTION\nFrames: 4\nFrame Time: 0.25\n"
-    "0 11 0 0 0 0 0 0 0 0 0 0 20 0 0 0 0 0 0 0 0\n"
-    "1 11 0.5 0 10 0 5 0 0 30 0 10 40 0 0 0 15 0 0 0 -10\n"
-    "2 11.5 1 0 20 5 10 5 0 60 -10 20 60 0 0 10 30 0 0 0 -20\n"
-    "3 11 1.5 0 30 10 5 0 5 90 0 0 30 10 0 0 0 0 5 5 -30\n";
+/* the fuzz harnesses' arm clip (tests/fuzz/fuzz_clips.h), one text for both */
+const char *const support_reach_bvh = fuzz_reach_bvh;

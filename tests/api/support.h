@@ -27,6 +27,6 @@ extern const char support_four_bvh[];
 
 /* An arm: Pelvis → Chest → UpperArm → Forearm → Hand → Hand_end, and a leg
  * Thigh → Thigh_end; 4 frames of 0.25 s. */
-extern const char support_reach_bvh[];
+extern const char *const support_reach_bvh;
 
 #endif
