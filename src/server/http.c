@@ -412,6 +412,15 @@ static enum MHD_Result on_request(void *cls, struct MHD_Connection *c, const cha
  * lifetime
  * ====================================================================== */
 
+/* Each connection's request memory (libmicrohttpd's pool): the request
+ * line and headers must fit in it (a header or URL of about 7.5 KB still
+ * does, like nginx's 8 KB per line; more is 431 or 414). Bodies do not
+ * live there: they stream through on_request into request.body. MHD 0.9.75
+ * zeroes the whole pool after every keep-alive request, so its size is paid
+ * on each one: 8 KB instead of the default 32 KB cut a cached frame from
+ * 67.7k to 30.8k instructions. */
+enum { REQUEST_MEMORY_BYTES = 8 * 1024 };
+
 /* libmicrohttpd's own messages, marked as such. */
 static void log_library(void *cls, const char *format, va_list args)
 {
@@ -456,6 +465,7 @@ int http_start(const http_context *context, http_server **server_out, bvhd_error
                                  MHD_OPTION_CONNECTION_TIMEOUT, (unsigned)cfg->connection_timeout_s,
                                  MHD_OPTION_NOTIFY_COMPLETED, on_completed, s,
                                  MHD_OPTION_CONNECTION_LIMIT, 4096U,
+                                 MHD_OPTION_CONNECTION_MEMORY_LIMIT, (size_t)REQUEST_MEMORY_BYTES,
                                  MHD_OPTION_UNESCAPE_CALLBACK, unescape, NULL,
                                  MHD_OPTION_END);
     if (s->daemon == NULL) {
