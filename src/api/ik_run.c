@@ -636,7 +636,8 @@ static double *plan_block(ik_plan *plan, size_t doubles)
 /* Solve (on the clip of `cache` when it is given); with `want_pose`, also
  * the solved pose's FK and channel row. */
 static int solve(const bvh_clip *clip, ik_clip_cache *cache, const ik_request *request,
-                 bool want_pose, ik_solution *out, ik_summary *summary_out, bvhd_error *err)
+                 const ik_frame_texts *texts, bool want_pose, ik_solution *out,
+                 ik_summary *summary_out, bvhd_error *err)
 {
     const ik_goal *goal = &request->goal;
     size_t joints = (size_t)clip->joint_count;
@@ -678,7 +679,11 @@ static int solve(const bvh_clip *clip, ik_clip_cache *cache, const ik_request *r
         return rc;
     }
     fk_pose(clip, out_r, out_t, pos, ori);
-    bvh_pose_to_channels(clip, out_r, out_t, row);
+    if (texts && request->source == IK_POSE_FRAME && texts->frame == frame_number)
+        bvh_pose_to_channels_from(clip, out_r, out_t, in_r, in_t,
+                                  texts->texts->values + joints * 11 + 3, row);
+    else
+        bvh_pose_to_channels(clip, out_r, out_t, row);
     *out = (ik_solution){
         .clip = clip, .solver = goal->options.solver, .reached = result.reached,
         .error = result.error, .tolerance = result.tolerance, .iterations = result.iterations,
@@ -695,13 +700,19 @@ static int solve(const bvh_clip *clip, ik_clip_cache *cache, const ik_request *r
 int ik_run_solve(const bvh_clip *clip, const ik_request *request, ik_solution *out,
                  bvhd_error *err)
 {
-    return solve(clip, NULL, request, true, out, NULL, err);
+    return solve(clip, NULL, request, NULL, true, out, NULL, err);
 }
 
 int ik_run_solve_cached(ik_clip_cache *cache, const ik_request *request, ik_solution *out,
                         bvhd_error *err)
 {
-    return solve(cache->clip, cache, request, true, out, NULL, err);
+    return solve(cache->clip, cache, request, NULL, true, out, NULL, err);
+}
+
+int ik_run_solve_cached_from(ik_clip_cache *cache, const ik_request *request,
+                             const ik_frame_texts *texts, ik_solution *out, bvhd_error *err)
+{
+    return solve(cache->clip, cache, request, texts, true, out, NULL, err);
 }
 
 void ik_solution_fini(ik_solution *solution)
@@ -716,7 +727,7 @@ int ik_run(const bvh_clip *clip, const ik_request *request, json_t **result_out,
     if (result_out)
         *result_out = NULL;
     ik_solution solution;
-    int rc = solve(clip, NULL, request, result_out != NULL, &solution, summary_out, err);
+    int rc = solve(clip, NULL, request, NULL, result_out != NULL, &solution, summary_out, err);
     if (rc || result_out == NULL)
         return rc;
     *result_out = api_ik_result_new(&solution);

@@ -235,6 +235,14 @@ int ik_run_solve(const bvh_clip *clip, const ik_request *request, ik_solution *o
  * result is ik_run_solve's on that clip, number for number. */
 int ik_run_solve_cached(ik_clip_cache *cache, const ik_request *request, ik_solution *out,
                         bvhd_error *err);
+
+/* ik_run_solve_cached with the cache's texts of the starting frame
+ * (ik_clip_cache_frame_texts of request->frame, or NULL): the channel row
+ * then converts only the joints the solve moved and copies the others from
+ * the texts' values. The result is ik_run_solve_cached's, bit for bit;
+ * texts of another frame, or a request not from a frame, are not used. */
+int ik_run_solve_cached_from(ik_clip_cache *cache, const ik_request *request,
+                             const ik_frame_texts *texts, ik_solution *out, bvhd_error *err);
 void ik_solution_fini(ik_solution *solution);
 
 /* Solve the request on `clip`. On success returns 0 and, when result_out

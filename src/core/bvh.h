@@ -138,6 +138,18 @@ int bvh_write(const bvh_clip *clip, char **text_out, size_t *length_out, bvhd_er
 void bvh_pose_to_channels(const bvh_clip *clip, const double *local_rotations,
                           const double *local_translations, double *row);
 
+/* bvh_pose_to_channels of a pose that differs from a base pose in a few
+ * joints: row gets what bvh_pose_to_channels(clip, local_rotations,
+ * local_translations, row) gives, bit for bit, but only the joints whose
+ * local rotation or translation differ (bitwise) from the base's are
+ * converted; the others' values are copied from base_row, which must be
+ * bvh_pose_to_channels of (base_rotations, base_translations). For an IK
+ * solve, which changes only its chain. */
+void bvh_pose_to_channels_from(const bvh_clip *clip, const double *local_rotations,
+                               const double *local_translations, const double *base_rotations,
+                               const double *base_translations, const double *base_row,
+                               double *row);
+
 /* Local rotations and translations of one MOTION row (the inverse of
  * bvh_pose_to_channels); each output holds joint_count entries. */
 void bvh_channels_to_pose(const bvh_clip *clip, const double *row,

@@ -158,55 +158,79 @@ int bvh_clip_derive(bvh_clip *clip, bvhd_error *err)
     return 0;
 }
 
+/* The channel values of joint j (its slots of a MOTION row) for its local
+ * rotation and translation; bvh_pose_to_channels' contract, one joint. */
+static void joint_to_channels(const bvh_clip *clip, int j, const double *local_rotations,
+                              const double *local_translations, double *row)
+{
+    const bvh_joint *joint = &clip->joints[j];
+    double *values = row + joint->channel_base;
+    /* rotation axes in listed order; complete a partial list with the
+     * missing axes so a three-angle decomposition exists */
+    euler_order order;
+    int rotation_slot[3] = {-1, -1, -1};
+    int axes = 0, used = 0;
+    for (int c = 0; c < joint->channel_count; c++) {
+        int channel = joint->channels[c];
+        if (channel >= 3) {
+            order.axis[axes] = (unsigned char)(channel - 3);
+            rotation_slot[axes] = c;
+            used |= 1 << (channel - 3);
+            axes++;
+        } else {
+            values[c] = local_translations[3 * j + channel];
+        }
+    }
+    if (axes == 0)
+        return;
+    int listed = axes;
+    for (int a = 0; a < 3 && axes < 3; a++)
+        if (!(used & (1 << a)))
+            order.axis[axes++] = (unsigned char)a;
+    double angles[3];
+    quat_to_euler_deg(angles, local_rotations + 4 * j, &order);
+    if (listed < 3) {
+        /* the same rotation is also (a + 180, 180 - b, c + 180): keep
+         * the decomposition whose unlisted angles are nearest zero */
+        double other[3] = {angles[0] + 180.0, 180.0 - angles[1], angles[2] + 180.0};
+        double cost = 0.0, other_cost = 0.0;
+        for (int k = 0; k < 3; k++) {
+            if (other[k] > 180.0)
+                other[k] -= 360.0;
+            if (k >= listed) {
+                cost += fabs(angles[k]);
+                other_cost += fabs(other[k]);
+            }
+        }
+        if (other_cost < cost)
+            memcpy(angles, other, sizeof angles);
+    }
+    for (int k = 0; k < 3; k++)
+        if (rotation_slot[k] >= 0)
+            values[rotation_slot[k]] = angles[k];
+}
+
 void bvh_pose_to_channels(const bvh_clip *clip, const double *local_rotations,
                           const double *local_translations, double *row)
 {
+    for (int j = 0; j < clip->joint_count; j++)
+        joint_to_channels(clip, j, local_rotations, local_translations, row);
+}
+
+void bvh_pose_to_channels_from(const bvh_clip *clip, const double *local_rotations,
+                               const double *local_translations, const double *base_rotations,
+                               const double *base_translations, const double *base_row,
+                               double *row)
+{
     for (int j = 0; j < clip->joint_count; j++) {
         const bvh_joint *joint = &clip->joints[j];
-        double *values = row + joint->channel_base;
-        /* rotation axes in listed order; complete a partial list with the
-         * missing axes so a three-angle decomposition exists */
-        euler_order order;
-        int rotation_slot[3] = {-1, -1, -1};
-        int axes = 0, used = 0;
-        for (int c = 0; c < joint->channel_count; c++) {
-            int channel = joint->channels[c];
-            if (channel >= 3) {
-                order.axis[axes] = (unsigned char)(channel - 3);
-                rotation_slot[axes] = c;
-                used |= 1 << (channel - 3);
-                axes++;
-            } else {
-                values[c] = local_translations[3 * j + channel];
-            }
-        }
-        if (axes == 0)
-            continue;
-        int listed = axes;
-        for (int a = 0; a < 3 && axes < 3; a++)
-            if (!(used & (1 << a)))
-                order.axis[axes++] = (unsigned char)a;
-        double angles[3];
-        quat_to_euler_deg(angles, local_rotations + 4 * j, &order);
-        if (listed < 3) {
-            /* the same rotation is also (a + 180, 180 - b, c + 180): keep
-             * the decomposition whose unlisted angles are nearest zero */
-            double other[3] = {angles[0] + 180.0, 180.0 - angles[1], angles[2] + 180.0};
-            double cost = 0.0, other_cost = 0.0;
-            for (int k = 0; k < 3; k++) {
-                if (other[k] > 180.0)
-                    other[k] -= 360.0;
-                if (k >= listed) {
-                    cost += fabs(angles[k]);
-                    other_cost += fabs(other[k]);
-                }
-            }
-            if (other_cost < cost)
-                memcpy(angles, other, sizeof angles);
-        }
-        for (int k = 0; k < 3; k++)
-            if (rotation_slot[k] >= 0)
-                values[rotation_slot[k]] = angles[k];
+        /* bitwise equal inputs give bitwise equal outputs: copy those */
+        if (memcmp(local_rotations + 4 * j, base_rotations + 4 * j, 4 * sizeof(double)) == 0 &&
+            memcmp(local_translations + 3 * j, base_translations + 3 * j, 3 * sizeof(double)) == 0)
+            memcpy(row + joint->channel_base, base_row + joint->channel_base,
+                   (size_t)joint->channel_count * sizeof(double));
+        else
+            joint_to_channels(clip, j, local_rotations, local_translations, row);
     }
 }
 

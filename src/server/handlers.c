@@ -694,24 +694,27 @@ void h_ik(const handler_context *ctx, const http_request *request, http_response
         http_fail(response, API_E_BAD_ARGUMENT,
                   "$.channels: must be %d numbers (one MOTION row of clip '%s'), not %d",
                   clip->channel_count, e->id, ik.channel_count);
-    } else if (ik_run_solve_cached(e->ik, &ik.ik, &solution, &core)) {
-        fail_core(response, &core);
     } else {
-        /* the result object written straight to text, 12 digits (the
-         * bytes json_dumps of ik_run's object with "clip" appended gave) */
-        jsonw w;
-        jsonw_init_growing(&w, 1024 + (size_t)clip->joint_count * 160, 12);
-        /* most numbers are the starting frame's: their texts come from the
-         * entry's IK cache when that frame was asked for recently */
+        /* most numbers are the starting frame's: their values and texts
+         * come from the entry's IK cache when that frame was asked for
+         * recently (the channel row and the result's text) */
         ik_frame_texts *texts = ik.ik.source == IK_POSE_FRAME
                                     ? ik_clip_cache_frame_texts(e->ik, ik.ik.frame, 12)
                                     : NULL;
-        api_ik_result_write_pose(&w, &solution, e->id, ik_frame_texts_get(texts));
+        if (ik_run_solve_cached_from(e->ik, &ik.ik, texts, &solution, &core)) {
+            fail_core(response, &core);
+        } else {
+            /* the result object written straight to text, 12 digits (the
+             * bytes json_dumps of ik_run's object with "clip" appended gave) */
+            jsonw w;
+            jsonw_init_growing(&w, 1024 + (size_t)clip->joint_count * 160, 12);
+            api_ik_result_write_pose(&w, &solution, e->id, ik_frame_texts_get(texts));
+            ik_solution_fini(&solution);
+            size_t length = 0;
+            char *text = jsonw_take(&w, &length);
+            reply_bytes(response, text, length, "application/json");
+        }
         ik_frame_texts_release(texts);
-        ik_solution_fini(&solution);
-        size_t length = 0;
-        char *text = jsonw_take(&w, &length);
-        reply_bytes(response, text, length, "application/json");
     }
     api_ik_http_request_fini(&ik);
     store_entry_release(e);

@@ -301,8 +301,17 @@ static void test_pose_texts_give_the_same_bytes(void **state)
             assert_int_equal(plain_length, known_length);
             assert_string_equal(plain, known);
             checked_with_texts += texts != NULL;
+            /* a solve given the frame's texts (its channel row from their
+             * values) is the same solve, bit for bit */
+            ik_solution from;
+            assert_int_equal(ik_run_solve_cached_from(cache, &request, texts, &from, &err), 0);
+            expect_same_solution(&s, &from);
+            ik_solution_fini(&from);
             /* texts of another frame, or at another precision, are not used */
             ik_frame_texts *other = ik_clip_cache_frame_texts(cache, request.frame + 7, 12);
+            assert_int_equal(ik_run_solve_cached_from(cache, &request, other, &from, &err), 0);
+            expect_same_solution(&s, &from);
+            ik_solution_fini(&from);
             free(known);
             known = result_text(&s, ik_frame_texts_get(other), &known_length);
             assert_string_equal(plain, known);

@@ -5,7 +5,8 @@
  *     channel values bit for bit, for every shared file;
  *   - bvh_pose_to_channels(bvh_channels_to_pose(row)) reproduces the FK
  *     positions of every frame (the Euler angles may differ, the pose not);
- *   - clips built in code with bvh_clip_new write and read back.
+ *   - clips built in code with bvh_clip_new write and read back;
+ *   - bvh_pose_to_channels_from gives bvh_pose_to_channels' row bit for bit.
  */
 #include "support.h"
 
@@ -356,6 +357,68 @@ static void test_pose_to_channels_arbitrary_pose(void **state)
     assert_true(worst <= 1e-9);
 }
 
+/* bvh_pose_to_channels_from: a pose that differs from a base pose in some
+ * joints (rotations, a position channel, a -0.0 against a 0.0) gives the row
+ * bvh_pose_to_channels gives, bit for bit; the unchanged joints' values are
+ * the base row's (a marked base row shows they are copied, not converted). */
+static void test_pose_to_channels_from_base(void **state)
+{
+    (void)state;
+    const char *text =
+        "HIERARCHY\n"
+        "ROOT R\n{\n OFFSET 0 0 0\n CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation\n"
+        " JOINT A\n {\n  OFFSET 0 1 0\n  CHANNELS 3 Xrotation Zrotation Yrotation\n"
+        "  JOINT B\n  {\n   OFFSET 0 1 0\n   CHANNELS 2 Zrotation Xrotation\n"
+        "   JOINT C\n   {\n    OFFSET 0 1 0\n    CHANNELS 4 Yposition Yrotation Zrotation Xrotation\n"
+        "    End Site\n    {\n     OFFSET 1 0 0\n    }\n   }\n  }\n }\n}\n"
+        "MOTION\nFrames: 2\nFrame Time: 0.1\n"
+        "1 2 3 10 20 30 40 50 60 70 80 4 -30 100 -170\n"
+        "0 0 0 0 0 0 0 0 0 0 0 0 0 0 0\n";
+    bvh_clip *clip = support_parse_text(text);
+    int joints = clip->joint_count, channels = clip->channel_count;
+    assert_int_equal(joints, 5);
+    assert_int_equal(channels, 15);
+    double base_r[5 * 4], base_t[5 * 3], base_row[15], marked[15];
+    bvh_clip_frame_pose(clip, 0, base_r, base_t);
+    bvh_pose_to_channels(clip, base_r, base_t, base_row);
+    for (int c = 0; c < channels; c++)
+        marked[c] = base_row[c] + 1000.0;
+    uint64_t rng = 0x5EED;
+    for (int trial = 0; trial < 64; trial++) {
+        double r[5 * 4], t[5 * 3], want[15], got[15];
+        memcpy(r, base_r, sizeof r);
+        memcpy(t, base_t, sizeof t);
+        for (int j = 0; j < joints; j++) {
+            if (!(trial & (1 << (j % 4))))
+                continue;
+            double q[4];
+            for (int k = 0; k < 4; k++)
+                q[k] = support_random_range(&rng, -1.0, 1.0);
+            quat_normalize(r + 4 * j, q);
+        }
+        if (trial % 3 == 0)
+            t[3 * 3 + 1] = support_random_range(&rng, -5.0, 5.0); /* C's Yposition */
+        if (trial % 5 == 0)
+            t[0] = -0.0; /* R's Xposition: -0.0 where the base has 1 */
+        bvh_pose_to_channels(clip, r, t, want);
+        bvh_pose_to_channels_from(clip, r, t, base_r, base_t, base_row, got);
+        assert_memory_equal(got, want, sizeof want);
+        /* the joints equal to the base's take the base row's values */
+        bvh_pose_to_channels_from(clip, r, t, base_r, base_t, marked, got);
+        for (int j = 0; j < joints; j++) {
+            const bvh_joint *joint = &clip->joints[j];
+            bool same = memcmp(r + 4 * j, base_r + 4 * j, 4 * sizeof(double)) == 0 &&
+                        memcmp(t + 3 * j, base_t + 3 * j, 3 * sizeof(double)) == 0;
+            for (int c = 0; c < joint->channel_count; c++)
+                assert_memory_equal(&got[joint->channel_base + c],
+                                    same ? &marked[joint->channel_base + c]
+                                         : &want[joint->channel_base + c],
+                                    sizeof(double));
+        }
+    }
+    bvh_clip_free(clip);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -365,6 +428,7 @@ int main(void)
         cmocka_unit_test(test_round_trip_clip_built_in_code),
         cmocka_unit_test(test_pose_round_trip_partial_rotation_channels),
         cmocka_unit_test(test_pose_to_channels_arbitrary_pose),
+        cmocka_unit_test(test_pose_to_channels_from_base),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
