@@ -129,11 +129,42 @@ static void reply_bytes(http_response *response, char *bytes, size_t length,
 /* `"<nonce>-c<generation>-<suffix>"`: the ETag of everything derived from
  * one published clip. True (and the response set to not_modified) when the
  * request's If-None-Match already names it. */
+/* Digits of `value` in `base` (10 or 16, lower case) at `at`; returns the end. */
+static char *put_digits(char *at, unsigned long value, unsigned base)
+{
+    char digits[24];
+    int count = 0;
+    do {
+        digits[count++] = "0123456789abcdef"[value % base];
+        value /= base;
+    } while (value);
+    while (count)
+        *at++ = digits[--count];
+    return at;
+}
+
+/* The ETag "NONCE-cGENERATION-SUFFIX" (what "\"%lx-c%lu-%s\"" prints, for
+ * a suffix of up to 20 bytes: longer ones are cut) into response->etag. */
+static void put_etag(const handler_context *ctx, const store_entry *e, const char *suffix,
+                     http_response *response)
+{
+    char *at = response->etag; /* 64 bytes: 1 + 16 + 2 + 20 + 1 + 20 + 2 fit */
+    *at++ = '"';
+    at = put_digits(at, ctx->etag_nonce, 16);
+    *at++ = '-';
+    *at++ = 'c';
+    at = put_digits(at, e->generation, 10);
+    *at++ = '-';
+    for (int i = 0; suffix[i] && i < 20; i++)
+        *at++ = suffix[i];
+    *at++ = '"';
+    *at = '\0';
+}
+
 static bool etag_matches(const handler_context *ctx, const http_request *request,
                          const store_entry *e, const char *suffix, http_response *response)
 {
-    snprintf(response->etag, sizeof response->etag, "\"%lx-c%lu-%s\"", ctx->etag_nonce,
-             e->generation, suffix);
+    put_etag(ctx, e, suffix, response);
     const char *inm = request->if_none_match;
     if (inm && (strcmp(inm, response->etag) == 0 || strcmp(inm, "*") == 0)) {
         response->code = API_NOT_MODIFIED;
@@ -445,8 +476,8 @@ void h_frame(const handler_context *ctx, const http_request *request, http_respo
         store_entry_release(e);
         return;
     }
-    char suffix[32];
-    snprintf(suffix, sizeof suffix, "f%ld", n);
+    char suffix[24] = "f";
+    *put_digits(suffix + 1, (unsigned long)n, 10) = '\0';
     if (etag_matches(ctx, request, e, suffix, response)) {
         store_entry_release(e);
         return;

@@ -84,8 +84,12 @@ enum { MAX_QUERY_PARAMS = 16 };
 typedef struct {
     double start_us;
     metrics_route route;
+    int route_index;                         /* in routes[], or -1 */
+    const char *route_params[HTTP_MAX_PARAMS]; /* its captures, inside scratch */
+    char scratch[1024];
     unsigned status;
     size_t bytes;
+    bool logged; /* the access log was on at the start: path holds the URL */
     char method[12];
     char path[256];
     char *body;
@@ -134,7 +138,7 @@ static void on_completed(void *cls, struct MHD_Connection *connection, void **co
         return;
     double elapsed = now_us() - r->start_us;
     metrics_request(server->context.stats, r->route, r->status, elapsed, r->bytes);
-    if (server->context.cfg->access_log)
+    if (r->logged)
         fprintf(stderr, "%s %s %u %zu %.0fus\n", r->method, r->path, r->status, r->bytes, elapsed);
     free(r->body);
     free(r);
@@ -307,17 +311,26 @@ static long body_limit_for(const http_server *s, int route, const char *method)
 static enum MHD_Result begin(http_server *s, struct MHD_Connection *c, const char *url,
                              const char *method, void **con_cls)
 {
-    request *r = calloc(1, sizeof *r);
+    /* not calloc: the buffers need no zeroing, the other fields are set here */
+    request *r = malloc(sizeof *r);
     if (r == NULL)
         return MHD_NO;
     atomic_fetch_add(&s->in_flight, 1);
     r->start_us = now_us();
+    r->status = 0;
+    r->bytes = 0;
+    r->body = NULL;
+    r->body_length = r->body_capacity = 0;
+    r->overflow = false;
+    r->param_count = 0;
+    r->too_many_params = false;
     url_copy_printable(r->method, sizeof r->method, method);
-    url_copy_printable(r->path, sizeof r->path, url);
+    r->logged = s->context.cfg->access_log;
+    if (r->logged)
+        url_copy_printable(r->path, sizeof r->path, url);
     *con_cls = r;
-    char scratch[1024];
-    const char *params[HTTP_MAX_PARAMS];
-    int route = find_route(url, scratch, sizeof scratch, params);
+    int route = find_route(url, r->scratch, sizeof r->scratch, r->route_params);
+    r->route_index = route;
     r->route = route >= 0 ? routes[route].route : ROUTE_STATIC;
     r->body_limit = (size_t)body_limit_for(s, route, method);
     const char *length_text = MHD_lookup_connection_value(c, MHD_HEADER_KIND, "Content-Length");
@@ -368,9 +381,8 @@ static enum MHD_Result on_request(void *cls, struct MHD_Connection *c, const cha
     if (r->overflow)
         return send_error(s, c, r, API_E_TOO_LARGE, NULL, NULL,
                           "the body is over the limit of %zu bytes", r->body_limit);
-    char scratch[1024];
-    const char *params[HTTP_MAX_PARAMS];
-    int route = find_route(url, scratch, sizeof scratch, params);
+    int route = r->route_index; /* matched once, by begin */
+    const char **params = r->route_params;
     if (strcmp(method, "OPTIONS") == 0)
         return options_answer(s, c, r, route);
     unsigned bit = method_bit(method);
