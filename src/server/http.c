@@ -1,7 +1,8 @@
 /* http.c - libmicrohttpd glue: connections, bodies, CORS, the route table.
  * Layers: the route table → per-request bookkeeping (body accumulation with
  * limits, access log and metrics on completion) → sending an http_response
- * (api/errors.h gives its status) → the dispatcher. Handlers: handlers.c. */
+ * (api/errors.h gives its status) → the dispatcher. Handlers: handlers.c;
+ * MHD responses, and the frame responses kept for reuse: http_reply.c. */
 #include "server/http.h"
 
 #include <errno.h>
@@ -17,6 +18,7 @@
 #include "api/encode.h"
 #include "api/version.h"
 #include "server/handlers.h"
+#include "server/http_reply.h"
 #include "server/listen.h"
 #include "server/urls.h"
 
@@ -24,6 +26,7 @@ struct http_server {
     http_context context;
     handler_context handlers;
     struct MHD_Daemon *daemon;
+    http_reply_cache *replies; /* frame responses kept for reuse */
     int port;
     atomic_int in_flight;
 };
@@ -184,60 +187,6 @@ static bool origin_allowed(const http_server *s, const char *origin)
     return false;
 }
 
-static void release_shared(void *cls)
-{
-    frame_text_release(cls);
-}
-
-/* The MHD response of an http_response (which gives up what it holds);
- * NULL when out of memory. *length_out: the body's size. */
-static struct MHD_Response *build(http_response *out, size_t *length_out)
-{
-    struct MHD_Response *response = NULL;
-    const char *content_type = out->content_type;
-    *length_out = 0;
-    if (out->code >= API_FIRST_ERROR) {
-        json_decref(out->json);
-        out->json = api_error_new(api_code_name(out->code), out->error.message, out->error.line);
-        out->json_precision = 7;
-    }
-    if (out->json) {
-        char *text = json_dumps(out->json, JSON_COMPACT | JSON_REAL_PRECISION(out->json_precision));
-        if (text) {
-            *length_out = strlen(text);
-            response = MHD_create_response_from_buffer_with_free_callback(*length_out, text, free);
-            if (response == NULL)
-                free(text);
-        }
-        content_type = "application/json";
-    } else if (out->bytes) {
-        response = MHD_create_response_from_buffer_with_free_callback(out->length, out->bytes, free);
-        if (response)
-            out->bytes = NULL;
-        *length_out = out->length;
-    } else if (out->shared) {
-        response = MHD_create_response_from_buffer_with_free_callback_cls(
-            out->length, (void *)out->shared, release_shared, out->shared_owner);
-        if (response)
-            out->shared_owner = NULL; /* the response holds the reference now */
-        *length_out = out->length;
-    } else if (out->fd >= 0) {
-        response = MHD_create_response_from_fd(out->length, out->fd);
-        if (response)
-            out->fd = -1; /* closed by libmicrohttpd */
-        *length_out = out->length;
-    } else {
-        response = MHD_create_response_from_buffer(0, (void *)"", MHD_RESPMEM_PERSISTENT);
-    }
-    if (response && content_type)
-        MHD_add_response_header(response, "Content-Type", content_type);
-    if (response && out->etag[0])
-        MHD_add_response_header(response, "ETag", out->etag);
-    for (int i = 0; response && i < out->header_count; i++)
-        MHD_add_response_header(response, out->headers[i].name, out->headers[i].value);
-    return response;
-}
-
 /* Send an MHD response (NULL: out of memory) with the headers every
  * answer carries: Server, and CORS for an allowed Origin. */
 static enum MHD_Result queue(http_server *s, struct MHD_Connection *c, request *r, api_code code,
@@ -269,7 +218,17 @@ static enum MHD_Result send_response(http_server *s, struct MHD_Connection *c, r
                             http_response *out)
 {
     size_t length;
-    struct MHD_Response *response = build(out, &length);
+    enum MHD_Result result;
+    /* a frame text's answer without per-request headers: the kept one */
+    if (http_reply_reusable(out) &&
+        !origin_allowed(s, MHD_lookup_connection_value(c, MHD_HEADER_KIND, "Origin")) &&
+        http_reply_queue_kept(s->replies, c, out, &result, &length)) {
+        r->status = (unsigned)api_code_status(out->code);
+        r->bytes = length;
+        http_response_fini(out);
+        return result;
+    }
+    struct MHD_Response *response = http_reply_new(out, &length);
     api_code code = out->code;
     http_response_fini(out);
     return queue(s, c, r, code, response, length);
@@ -461,7 +420,12 @@ int http_start(const http_context *context, http_server **server_out, bvhd_error
         .extra_metrics = context->extra_metrics, .extra_metrics_cls = context->extra_metrics_cls,
         .web_root_real = context->web_root_real,
     };
-    if (handler_context_init(&s->handlers)) {
+    /* the headers queue() adds to every answer but the Origin's */
+    const char *kept_headers[] = {"Server", "bvhd/" BVHD_VERSION,
+                                  cfg->cors_origin_count > 0 ? "Vary" : NULL, "Origin", NULL};
+    s->replies = http_reply_cache_new(kept_headers);
+    if (s->replies == NULL || handler_context_init(&s->handlers)) {
+        http_reply_cache_free(s->replies);
         close(fd);
         free(s);
         return bvhd_error_set(err, BVHD_E_NOMEM, 0, 0, "out of memory");
@@ -483,6 +447,7 @@ int http_start(const http_context *context, http_server **server_out, bvhd_error
     if (s->daemon == NULL) {
         /* not closing fd: MHD 0.9.75 closes it itself when it fails late */
         handler_context_fini(&s->handlers);
+        http_reply_cache_free(s->replies);
         free(s);
         return bvhd_error_set(err, BVHD_E_IO, 0, 0, "cannot start the HTTP server on %s:%d",
                               cfg->bind, cfg->port);
@@ -513,5 +478,6 @@ void http_stop(http_server *s)
     if (listener != MHD_INVALID_SOCKET)
         close(listener);
     handler_context_fini(&s->handlers);
+    http_reply_cache_free(s->replies);
     free(s);
 }

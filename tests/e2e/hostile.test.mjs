@@ -200,6 +200,9 @@ describe('hostile input on a daemon with ws_* limits', () => {
     const many = Object.fromEntries(Array.from({ length: 3000 }, (_, i) => [`X-H${i}`, 'v']));
     assert.equal((await rawRequest(server.port, '/healthz', { headers: many })).status, 431);
     assert.equal((await rawRequest(server.port, '/healthz')).status, 200);
+    // under the 8 KB of request memory a connection gets (src/server/http.c)
+    const fits = await rawRequest(server.port, '/healthz', { headers: { 'X-Big': 'a'.repeat(6000) } });
+    assert.equal(fits.status, 200);
   });
 
   test('a flood of 5000 messages closes that client with 1008; others are not slowed', { timeout: 20000 }, async () => {

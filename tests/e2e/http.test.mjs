@@ -920,6 +920,23 @@ describe('bvhd serve: every route over HTTP', () => {
     const errorAllowed = await get('/clips/ghost', { headers: { Origin: ALLOWED_ORIGIN } });
     assert.equal(errorAllowed.headers.get('access-control-allow-origin'), ALLOWED_ORIGIN, 'errors carry CORS too');
     await errorAllowed.arrayBuffer();
+    // a frame's answer is kept and queued again (src/server/http_reply.c):
+    // the allowed Origin still gets its header, the others never do
+    const frameHeaders = [];
+    for (const origin of [null, null, ALLOWED_ORIGIN, null, 'http://evil.test', ALLOWED_ORIGIN]) {
+      const response = await get('/clips/reach/frames/3', { headers: origin ? { Origin: origin } : {} });
+      assert.equal(response.status, 200);
+      assert.equal(response.headers.get('access-control-allow-origin'),
+                   origin === ALLOWED_ORIGIN ? ALLOWED_ORIGIN : null, `frame, Origin ${origin}`);
+      assert.match(response.headers.get('vary') || '', /Origin/, `frame, Origin ${origin}`);
+      frameHeaders.push([response.headers.get('etag'), response.headers.get('content-type'),
+                         response.headers.get('server'), await response.text()]);
+    }
+    for (const seen of frameHeaders) assert.deepEqual(seen, frameHeaders[0]);
+    const head = await get('/clips/reach/frames/3', { method: 'HEAD' });
+    assert.equal(head.status, 200);
+    assert.equal(Number(head.headers.get('content-length')), Buffer.byteLength(frameHeaders[0][3]));
+    assert.equal(await head.text(), '');
     for (const origin of ['http://evil.test', `${ALLOWED_ORIGIN}.evil`, 'null']) {
       const response = await get('/healthz', { headers: { Origin: origin } });
       assert.equal(response.headers.get('access-control-allow-origin'), null, origin);
