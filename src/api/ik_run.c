@@ -89,6 +89,7 @@ struct ik_frame_texts {
     atomic_int references;
     int frame;
     api_pose_texts *texts;
+    double *pose; /* the frame's local pose: rotations (joint_count x 4), translations (x 3) */
 };
 
 struct ik_clip_cache {
@@ -376,6 +377,7 @@ void ik_frame_texts_release(ik_frame_texts *texts)
 {
     if (texts && atomic_fetch_sub_explicit(&texts->references, 1, memory_order_acq_rel) == 1) {
         free(texts->texts);
+        free(texts->pose);
         free(texts);
     }
 }
@@ -393,11 +395,12 @@ static ik_frame_texts *frame_texts_build(const bvh_clip *clip, int frame, int pr
     }
     bvh_clip_frame_pose(clip, frame, pose, pose + joints * 4);
     texts->texts = api_pose_texts_new(clip, pose, pose + joints * 4, precision);
-    free(pose);
     if (texts->texts == NULL) {
+        free(pose);
         free(texts);
         return NULL;
     }
+    texts->pose = pose; /* kept: the starting pose of solves from this frame */
     texts->frame = frame;
     atomic_init(&texts->references, 2);
     return texts;
@@ -664,7 +667,15 @@ static int solve(const bvh_clip *clip, ik_clip_cache *cache, const ik_request *r
 
     int frame_number;
     double time_s, target_world[3];
-    rc = starting_pose(clip, request, in_r, in_t, &frame_number, &time_s, err);
+    bool from_texts = texts && request->source == IK_POSE_FRAME && texts->frame == request->frame;
+    if (from_texts) { /* the frame's pose, as starting_pose would compute it */
+        memcpy(in_r, texts->pose, joints * 7 * sizeof *in_r);
+        frame_number = request->frame;
+        time_s = request->frame * clip->frame_time_s;
+        rc = 0;
+    } else {
+        rc = starting_pose(clip, request, in_r, in_t, &frame_number, &time_s, err);
+    }
     ik_result result = {.trace = trace};
     double elapsed = 0.0;
     if (rc == 0) {
@@ -679,7 +690,7 @@ static int solve(const bvh_clip *clip, ik_clip_cache *cache, const ik_request *r
         return rc;
     }
     fk_pose(clip, out_r, out_t, pos, ori);
-    if (texts && request->source == IK_POSE_FRAME && texts->frame == frame_number)
+    if (from_texts)
         bvh_pose_to_channels_from(clip, out_r, out_t, in_r, in_t,
                                   texts->texts->values + joints * 11 + 3, row);
     else

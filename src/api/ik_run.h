@@ -237,9 +237,11 @@ int ik_run_solve_cached(ik_clip_cache *cache, const ik_request *request, ik_solu
                         bvhd_error *err);
 
 /* ik_run_solve_cached with the cache's texts of the starting frame
- * (ik_clip_cache_frame_texts of request->frame, or NULL): the channel row
- * then converts only the joints the solve moved and copies the others from
- * the texts' values. The result is ik_run_solve_cached's, bit for bit;
+ * (ik_clip_cache_frame_texts of request->frame, or NULL): the starting
+ * pose is then the one kept with them (not computed from the MOTION row
+ * again), and the channel row converts only the joints the solve moved and
+ * copies the others from the texts' values. The result is
+ * ik_run_solve_cached's, bit for bit;
  * texts of another frame, or a request not from a frame, are not used. */
 int ik_run_solve_cached_from(ik_clip_cache *cache, const ik_request *request,
                              const ik_frame_texts *texts, ik_solution *out, bvhd_error *err);
