@@ -89,6 +89,7 @@ struct ik_frame_texts {
     atomic_int references;
     int frame;
     api_pose_texts *texts;
+    double *pose; /* the frame's local pose: rotations (joint_count x 4), translations (x 3) */
 };
 
 struct ik_clip_cache {
@@ -376,6 +377,7 @@ void ik_frame_texts_release(ik_frame_texts *texts)
 {
     if (texts && atomic_fetch_sub_explicit(&texts->references, 1, memory_order_acq_rel) == 1) {
         free(texts->texts);
+        free(texts->pose);
         free(texts);
     }
 }
@@ -393,11 +395,12 @@ static ik_frame_texts *frame_texts_build(const bvh_clip *clip, int frame, int pr
     }
     bvh_clip_frame_pose(clip, frame, pose, pose + joints * 4);
     texts->texts = api_pose_texts_new(clip, pose, pose + joints * 4, precision);
-    free(pose);
     if (texts->texts == NULL) {
+        free(pose);
         free(texts);
         return NULL;
     }
+    texts->pose = pose; /* kept: the starting pose of solves from this frame */
     texts->frame = frame;
     atomic_init(&texts->references, 2);
     return texts;
@@ -636,7 +639,8 @@ static double *plan_block(ik_plan *plan, size_t doubles)
 /* Solve (on the clip of `cache` when it is given); with `want_pose`, also
  * the solved pose's FK and channel row. */
 static int solve(const bvh_clip *clip, ik_clip_cache *cache, const ik_request *request,
-                 bool want_pose, ik_solution *out, ik_summary *summary_out, bvhd_error *err)
+                 const ik_frame_texts *texts, bool want_pose, ik_solution *out,
+                 ik_summary *summary_out, bvhd_error *err)
 {
     const ik_goal *goal = &request->goal;
     size_t joints = (size_t)clip->joint_count;
@@ -663,7 +667,15 @@ static int solve(const bvh_clip *clip, ik_clip_cache *cache, const ik_request *r
 
     int frame_number;
     double time_s, target_world[3];
-    rc = starting_pose(clip, request, in_r, in_t, &frame_number, &time_s, err);
+    bool from_texts = texts && request->source == IK_POSE_FRAME && texts->frame == request->frame;
+    if (from_texts) { /* the frame's pose, as starting_pose would compute it */
+        memcpy(in_r, texts->pose, joints * 7 * sizeof *in_r);
+        frame_number = request->frame;
+        time_s = request->frame * clip->frame_time_s;
+        rc = 0;
+    } else {
+        rc = starting_pose(clip, request, in_r, in_t, &frame_number, &time_s, err);
+    }
     ik_result result = {.trace = trace};
     double elapsed = 0.0;
     if (rc == 0) {
@@ -678,7 +690,11 @@ static int solve(const bvh_clip *clip, ik_clip_cache *cache, const ik_request *r
         return rc;
     }
     fk_pose(clip, out_r, out_t, pos, ori);
-    bvh_pose_to_channels(clip, out_r, out_t, row);
+    if (from_texts)
+        bvh_pose_to_channels_from(clip, out_r, out_t, in_r, in_t,
+                                  texts->texts->values + joints * 11 + 3, row);
+    else
+        bvh_pose_to_channels(clip, out_r, out_t, row);
     *out = (ik_solution){
         .clip = clip, .solver = goal->options.solver, .reached = result.reached,
         .error = result.error, .tolerance = result.tolerance, .iterations = result.iterations,
@@ -695,13 +711,19 @@ static int solve(const bvh_clip *clip, ik_clip_cache *cache, const ik_request *r
 int ik_run_solve(const bvh_clip *clip, const ik_request *request, ik_solution *out,
                  bvhd_error *err)
 {
-    return solve(clip, NULL, request, true, out, NULL, err);
+    return solve(clip, NULL, request, NULL, true, out, NULL, err);
 }
 
 int ik_run_solve_cached(ik_clip_cache *cache, const ik_request *request, ik_solution *out,
                         bvhd_error *err)
 {
-    return solve(cache->clip, cache, request, true, out, NULL, err);
+    return solve(cache->clip, cache, request, NULL, true, out, NULL, err);
+}
+
+int ik_run_solve_cached_from(ik_clip_cache *cache, const ik_request *request,
+                             const ik_frame_texts *texts, ik_solution *out, bvhd_error *err)
+{
+    return solve(cache->clip, cache, request, texts, true, out, NULL, err);
 }
 
 void ik_solution_fini(ik_solution *solution)
@@ -716,7 +738,7 @@ int ik_run(const bvh_clip *clip, const ik_request *request, json_t **result_out,
     if (result_out)
         *result_out = NULL;
     ik_solution solution;
-    int rc = solve(clip, NULL, request, result_out != NULL, &solution, summary_out, err);
+    int rc = solve(clip, NULL, request, NULL, result_out != NULL, &solution, summary_out, err);
     if (rc || result_out == NULL)
         return rc;
     *result_out = api_ik_result_new(&solution);

@@ -129,11 +129,42 @@ static void reply_bytes(http_response *response, char *bytes, size_t length,
 /* `"<nonce>-c<generation>-<suffix>"`: the ETag of everything derived from
  * one published clip. True (and the response set to not_modified) when the
  * request's If-None-Match already names it. */
+/* Digits of `value` in `base` (10 or 16, lower case) at `at`; returns the end. */
+static char *put_digits(char *at, unsigned long value, unsigned base)
+{
+    char digits[24];
+    int count = 0;
+    do {
+        digits[count++] = "0123456789abcdef"[value % base];
+        value /= base;
+    } while (value);
+    while (count)
+        *at++ = digits[--count];
+    return at;
+}
+
+/* The ETag "NONCE-cGENERATION-SUFFIX" (what "\"%lx-c%lu-%s\"" prints, for
+ * a suffix of up to 20 bytes: longer ones are cut) into response->etag. */
+static void put_etag(const handler_context *ctx, const store_entry *e, const char *suffix,
+                     http_response *response)
+{
+    char *at = response->etag; /* 64 bytes: 1 + 16 + 2 + 20 + 1 + 20 + 2 fit */
+    *at++ = '"';
+    at = put_digits(at, ctx->etag_nonce, 16);
+    *at++ = '-';
+    *at++ = 'c';
+    at = put_digits(at, e->generation, 10);
+    *at++ = '-';
+    for (int i = 0; suffix[i] && i < 20; i++)
+        *at++ = suffix[i];
+    *at++ = '"';
+    *at = '\0';
+}
+
 static bool etag_matches(const handler_context *ctx, const http_request *request,
                          const store_entry *e, const char *suffix, http_response *response)
 {
-    snprintf(response->etag, sizeof response->etag, "\"%lx-c%lu-%s\"", ctx->etag_nonce,
-             e->generation, suffix);
+    put_etag(ctx, e, suffix, response);
     const char *inm = request->if_none_match;
     if (inm && (strcmp(inm, response->etag) == 0 || strcmp(inm, "*") == 0)) {
         response->code = API_NOT_MODIFIED;
@@ -445,8 +476,8 @@ void h_frame(const handler_context *ctx, const http_request *request, http_respo
         store_entry_release(e);
         return;
     }
-    char suffix[32];
-    snprintf(suffix, sizeof suffix, "f%ld", n);
+    char suffix[24] = "f";
+    *put_digits(suffix + 1, (unsigned long)n, 10) = '\0';
     if (etag_matches(ctx, request, e, suffix, response)) {
         store_entry_release(e);
         return;
@@ -694,24 +725,27 @@ void h_ik(const handler_context *ctx, const http_request *request, http_response
         http_fail(response, API_E_BAD_ARGUMENT,
                   "$.channels: must be %d numbers (one MOTION row of clip '%s'), not %d",
                   clip->channel_count, e->id, ik.channel_count);
-    } else if (ik_run_solve_cached(e->ik, &ik.ik, &solution, &core)) {
-        fail_core(response, &core);
     } else {
-        /* the result object written straight to text, 12 digits (the
-         * bytes json_dumps of ik_run's object with "clip" appended gave) */
-        jsonw w;
-        jsonw_init_growing(&w, 1024 + (size_t)clip->joint_count * 160, 12);
-        /* most numbers are the starting frame's: their texts come from the
-         * entry's IK cache when that frame was asked for recently */
+        /* most numbers are the starting frame's: their values and texts
+         * come from the entry's IK cache when that frame was asked for
+         * recently (the channel row and the result's text) */
         ik_frame_texts *texts = ik.ik.source == IK_POSE_FRAME
                                     ? ik_clip_cache_frame_texts(e->ik, ik.ik.frame, 12)
                                     : NULL;
-        api_ik_result_write_pose(&w, &solution, e->id, ik_frame_texts_get(texts));
+        if (ik_run_solve_cached_from(e->ik, &ik.ik, texts, &solution, &core)) {
+            fail_core(response, &core);
+        } else {
+            /* the result object written straight to text, 12 digits (the
+             * bytes json_dumps of ik_run's object with "clip" appended gave) */
+            jsonw w;
+            jsonw_init_growing(&w, 1024 + (size_t)clip->joint_count * 160, 12);
+            api_ik_result_write_pose(&w, &solution, e->id, ik_frame_texts_get(texts));
+            ik_solution_fini(&solution);
+            size_t length = 0;
+            char *text = jsonw_take(&w, &length);
+            reply_bytes(response, text, length, "application/json");
+        }
         ik_frame_texts_release(texts);
-        ik_solution_fini(&solution);
-        size_t length = 0;
-        char *text = jsonw_take(&w, &length);
-        reply_bytes(response, text, length, "application/json");
     }
     api_ik_http_request_fini(&ik);
     store_entry_release(e);

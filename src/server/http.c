@@ -1,7 +1,8 @@
 /* http.c - libmicrohttpd glue: connections, bodies, CORS, the route table.
  * Layers: the route table → per-request bookkeeping (body accumulation with
  * limits, access log and metrics on completion) → sending an http_response
- * (api/errors.h gives its status) → the dispatcher. Handlers: handlers.c. */
+ * (api/errors.h gives its status) → the dispatcher. Handlers: handlers.c;
+ * MHD responses, and the frame responses kept for reuse: http_reply.c. */
 #include "server/http.h"
 
 #include <errno.h>
@@ -17,6 +18,7 @@
 #include "api/encode.h"
 #include "api/version.h"
 #include "server/handlers.h"
+#include "server/http_reply.h"
 #include "server/listen.h"
 #include "server/urls.h"
 
@@ -24,6 +26,7 @@ struct http_server {
     http_context context;
     handler_context handlers;
     struct MHD_Daemon *daemon;
+    http_reply_cache *replies; /* frame responses kept for reuse */
     int port;
     atomic_int in_flight;
 };
@@ -84,8 +87,12 @@ enum { MAX_QUERY_PARAMS = 16 };
 typedef struct {
     double start_us;
     metrics_route route;
+    int route_index;                         /* in routes[], or -1 */
+    const char *route_params[HTTP_MAX_PARAMS]; /* its captures, inside scratch */
+    char scratch[1024];
     unsigned status;
     size_t bytes;
+    bool logged; /* the access log was on at the start: path holds the URL */
     char method[12];
     char path[256];
     char *body;
@@ -134,7 +141,7 @@ static void on_completed(void *cls, struct MHD_Connection *connection, void **co
         return;
     double elapsed = now_us() - r->start_us;
     metrics_request(server->context.stats, r->route, r->status, elapsed, r->bytes);
-    if (server->context.cfg->access_log)
+    if (r->logged)
         fprintf(stderr, "%s %s %u %zu %.0fus\n", r->method, r->path, r->status, r->bytes, elapsed);
     free(r->body);
     free(r);
@@ -180,60 +187,6 @@ static bool origin_allowed(const http_server *s, const char *origin)
     return false;
 }
 
-static void release_shared(void *cls)
-{
-    frame_text_release(cls);
-}
-
-/* The MHD response of an http_response (which gives up what it holds);
- * NULL when out of memory. *length_out: the body's size. */
-static struct MHD_Response *build(http_response *out, size_t *length_out)
-{
-    struct MHD_Response *response = NULL;
-    const char *content_type = out->content_type;
-    *length_out = 0;
-    if (out->code >= API_FIRST_ERROR) {
-        json_decref(out->json);
-        out->json = api_error_new(api_code_name(out->code), out->error.message, out->error.line);
-        out->json_precision = 7;
-    }
-    if (out->json) {
-        char *text = json_dumps(out->json, JSON_COMPACT | JSON_REAL_PRECISION(out->json_precision));
-        if (text) {
-            *length_out = strlen(text);
-            response = MHD_create_response_from_buffer_with_free_callback(*length_out, text, free);
-            if (response == NULL)
-                free(text);
-        }
-        content_type = "application/json";
-    } else if (out->bytes) {
-        response = MHD_create_response_from_buffer_with_free_callback(out->length, out->bytes, free);
-        if (response)
-            out->bytes = NULL;
-        *length_out = out->length;
-    } else if (out->shared) {
-        response = MHD_create_response_from_buffer_with_free_callback_cls(
-            out->length, (void *)out->shared, release_shared, out->shared_owner);
-        if (response)
-            out->shared_owner = NULL; /* the response holds the reference now */
-        *length_out = out->length;
-    } else if (out->fd >= 0) {
-        response = MHD_create_response_from_fd(out->length, out->fd);
-        if (response)
-            out->fd = -1; /* closed by libmicrohttpd */
-        *length_out = out->length;
-    } else {
-        response = MHD_create_response_from_buffer(0, (void *)"", MHD_RESPMEM_PERSISTENT);
-    }
-    if (response && content_type)
-        MHD_add_response_header(response, "Content-Type", content_type);
-    if (response && out->etag[0])
-        MHD_add_response_header(response, "ETag", out->etag);
-    for (int i = 0; response && i < out->header_count; i++)
-        MHD_add_response_header(response, out->headers[i].name, out->headers[i].value);
-    return response;
-}
-
 /* Send an MHD response (NULL: out of memory) with the headers every
  * answer carries: Server, and CORS for an allowed Origin. */
 static enum MHD_Result queue(http_server *s, struct MHD_Connection *c, request *r, api_code code,
@@ -265,7 +218,17 @@ static enum MHD_Result send_response(http_server *s, struct MHD_Connection *c, r
                             http_response *out)
 {
     size_t length;
-    struct MHD_Response *response = build(out, &length);
+    enum MHD_Result result;
+    /* a frame text's answer without per-request headers: the kept one */
+    if (http_reply_reusable(out) &&
+        !origin_allowed(s, MHD_lookup_connection_value(c, MHD_HEADER_KIND, "Origin")) &&
+        http_reply_queue_kept(s->replies, c, out, &result, &length)) {
+        r->status = (unsigned)api_code_status(out->code);
+        r->bytes = length;
+        http_response_fini(out);
+        return result;
+    }
+    struct MHD_Response *response = http_reply_new(out, &length);
     api_code code = out->code;
     http_response_fini(out);
     return queue(s, c, r, code, response, length);
@@ -307,17 +270,26 @@ static long body_limit_for(const http_server *s, int route, const char *method)
 static enum MHD_Result begin(http_server *s, struct MHD_Connection *c, const char *url,
                              const char *method, void **con_cls)
 {
-    request *r = calloc(1, sizeof *r);
+    /* not calloc: the buffers need no zeroing, the other fields are set here */
+    request *r = malloc(sizeof *r);
     if (r == NULL)
         return MHD_NO;
     atomic_fetch_add(&s->in_flight, 1);
     r->start_us = now_us();
+    r->status = 0;
+    r->bytes = 0;
+    r->body = NULL;
+    r->body_length = r->body_capacity = 0;
+    r->overflow = false;
+    r->param_count = 0;
+    r->too_many_params = false;
     url_copy_printable(r->method, sizeof r->method, method);
-    url_copy_printable(r->path, sizeof r->path, url);
+    r->logged = s->context.cfg->access_log;
+    if (r->logged)
+        url_copy_printable(r->path, sizeof r->path, url);
     *con_cls = r;
-    char scratch[1024];
-    const char *params[HTTP_MAX_PARAMS];
-    int route = find_route(url, scratch, sizeof scratch, params);
+    int route = find_route(url, r->scratch, sizeof r->scratch, r->route_params);
+    r->route_index = route;
     r->route = route >= 0 ? routes[route].route : ROUTE_STATIC;
     r->body_limit = (size_t)body_limit_for(s, route, method);
     const char *length_text = MHD_lookup_connection_value(c, MHD_HEADER_KIND, "Content-Length");
@@ -368,9 +340,8 @@ static enum MHD_Result on_request(void *cls, struct MHD_Connection *c, const cha
     if (r->overflow)
         return send_error(s, c, r, API_E_TOO_LARGE, NULL, NULL,
                           "the body is over the limit of %zu bytes", r->body_limit);
-    char scratch[1024];
-    const char *params[HTTP_MAX_PARAMS];
-    int route = find_route(url, scratch, sizeof scratch, params);
+    int route = r->route_index; /* matched once, by begin */
+    const char **params = r->route_params;
     if (strcmp(method, "OPTIONS") == 0)
         return options_answer(s, c, r, route);
     unsigned bit = method_bit(method);
@@ -412,6 +383,15 @@ static enum MHD_Result on_request(void *cls, struct MHD_Connection *c, const cha
  * lifetime
  * ====================================================================== */
 
+/* Each connection's request memory (libmicrohttpd's pool): the request
+ * line and headers must fit in it (a header or URL of about 7.5 KB still
+ * does, like nginx's 8 KB per line; more is 431 or 414). Bodies do not
+ * live there: they stream through on_request into request.body. MHD 0.9.75
+ * zeroes the whole pool after every keep-alive request, so its size is paid
+ * on each one: 8 KB instead of the default 32 KB cut a cached frame from
+ * 67.7k to 30.8k instructions. */
+enum { REQUEST_MEMORY_BYTES = 8 * 1024 };
+
 /* libmicrohttpd's own messages, marked as such. */
 static void log_library(void *cls, const char *format, va_list args)
 {
@@ -440,7 +420,12 @@ int http_start(const http_context *context, http_server **server_out, bvhd_error
         .extra_metrics = context->extra_metrics, .extra_metrics_cls = context->extra_metrics_cls,
         .web_root_real = context->web_root_real,
     };
-    if (handler_context_init(&s->handlers)) {
+    /* the headers queue() adds to every answer but the Origin's */
+    const char *kept_headers[] = {"Server", "bvhd/" BVHD_VERSION,
+                                  cfg->cors_origin_count > 0 ? "Vary" : NULL, "Origin", NULL};
+    s->replies = http_reply_cache_new(kept_headers);
+    if (s->replies == NULL || handler_context_init(&s->handlers)) {
+        http_reply_cache_free(s->replies);
         close(fd);
         free(s);
         return bvhd_error_set(err, BVHD_E_NOMEM, 0, 0, "out of memory");
@@ -456,11 +441,13 @@ int http_start(const http_context *context, http_server **server_out, bvhd_error
                                  MHD_OPTION_CONNECTION_TIMEOUT, (unsigned)cfg->connection_timeout_s,
                                  MHD_OPTION_NOTIFY_COMPLETED, on_completed, s,
                                  MHD_OPTION_CONNECTION_LIMIT, 4096U,
+                                 MHD_OPTION_CONNECTION_MEMORY_LIMIT, (size_t)REQUEST_MEMORY_BYTES,
                                  MHD_OPTION_UNESCAPE_CALLBACK, unescape, NULL,
                                  MHD_OPTION_END);
     if (s->daemon == NULL) {
         /* not closing fd: MHD 0.9.75 closes it itself when it fails late */
         handler_context_fini(&s->handlers);
+        http_reply_cache_free(s->replies);
         free(s);
         return bvhd_error_set(err, BVHD_E_IO, 0, 0, "cannot start the HTTP server on %s:%d",
                               cfg->bind, cfg->port);
@@ -491,5 +478,6 @@ void http_stop(http_server *s)
     if (listener != MHD_INVALID_SOCKET)
         close(listener);
     handler_context_fini(&s->handlers);
+    http_reply_cache_free(s->replies);
     free(s);
 }
