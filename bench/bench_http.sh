@@ -37,6 +37,8 @@ set -euo pipefail
 
 self=$(basename "$0")
 root=$(cd "$(dirname "$0")/.." && pwd)
+# shellcheck source=bench/daemon.sh
+. "$root/bench/daemon.sh"
 bench_dir="$root/bench"
 clips_dir="$root/clips"
 clip_id=walk
@@ -79,20 +81,7 @@ bvhd_pid=
 nginx_pid=
 
 cleanup() {
-    local pid
-    for pid in "$bvhd_pid" "$nginx_pid"; do
-        if [ -n "$pid" ] && kill -0 "$pid" 2>/dev/null; then
-            kill -TERM "$pid" 2>/dev/null || true
-        fi
-    done
-    for pid in "$bvhd_pid" "$nginx_pid"; do
-        if [ -n "$pid" ]; then
-            # bounded: SIGKILL after 5 s
-            for _ in $(seq 50); do kill -0 "$pid" 2>/dev/null || break; sleep 0.1; done
-            kill -KILL "$pid" 2>/dev/null || true
-            wait "$pid" 2>/dev/null || true
-        fi
-    done
+    stop_bounded "$bvhd_pid" "$nginx_pid"
     [ -n "$policy_rc_created" ] && rm -f /usr/sbin/policy-rc.d
     [ -n "$tmp" ] && rm -rf "$tmp"
     return 0
@@ -144,14 +133,7 @@ EOF
 "$bvhd" serve --config "$tmp/bvhd.json" --clips "$clips_dir" --port 0 --web "$tmp/web" \
     --threads "$workers" 2>"$tmp/bvhd.log" &
 bvhd_pid=$!
-bvhd_port=
-for _ in $(seq 100); do
-    bvhd_port=$(sed -n 's|^bvhd: listening on http://127\.0\.0\.1:\([0-9][0-9]*\)/.*|\1|p' \
-        "$tmp/bvhd.log" | head -n 1)
-    [ -n "$bvhd_port" ] && break
-    kill -0 "$bvhd_pid" 2>/dev/null || break
-    sleep 0.1
-done
+bvhd_port=$(wait_http_port "$bvhd_pid" "$tmp/bvhd.log")
 if [ -z "$bvhd_port" ]; then
     cat "$tmp/bvhd.log" >&2
     die "bvhd did not report its port"

@@ -30,6 +30,8 @@ set -euo pipefail
 
 self=$(basename "$0")
 root=$(cd "$(dirname "$0")/.." && pwd)
+# shellcheck source=bench/daemon.sh
+. "$root/bench/daemon.sh"
 
 die() {
     echo "$self: $*" >&2
@@ -53,13 +55,7 @@ fi
 tmp=
 bvhd_pid=
 cleanup() {
-    if [ -n "$bvhd_pid" ] && kill -0 "$bvhd_pid" 2>/dev/null; then
-        kill -TERM "$bvhd_pid" 2>/dev/null || true
-        # bounded: SIGKILL after 5 s
-        for _ in $(seq 50); do kill -0 "$bvhd_pid" 2>/dev/null || break; sleep 0.1; done
-        kill -KILL "$bvhd_pid" 2>/dev/null || true
-    fi
-    [ -n "$bvhd_pid" ] && { wait "$bvhd_pid" 2>/dev/null || true; }
+    stop_bounded "$bvhd_pid"
     [ -n "$tmp" ] && rm -rf "$tmp"
     return 0
 }
@@ -87,13 +83,7 @@ ulimit -n 16384 2>/dev/null || ulimit -n "$(ulimit -Hn)" 2>/dev/null || true
 
 "$bvhd" serve --config "$tmp/bvhd.json" 2>"$tmp/bvhd.log" &
 bvhd_pid=$!
-http_port=
-for _ in $(seq 100); do
-    http_port=$(sed -n 's|^bvhd: listening on http://127\.0\.0\.1:\([0-9][0-9]*\)/.*|\1|p' "$tmp/bvhd.log")
-    [ -n "$http_port" ] && break
-    kill -0 "$bvhd_pid" 2>/dev/null || break
-    sleep 0.1
-done
+http_port=$(wait_http_port "$bvhd_pid" "$tmp/bvhd.log")
 [ -n "$http_port" ] || { cat "$tmp/bvhd.log" >&2; die "bvhd did not start"; }
 
 echo "bvhd: $bvhd (pid $bvhd_pid), http://127.0.0.1:$http_port/"

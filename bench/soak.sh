@@ -37,6 +37,8 @@ set -euo pipefail
 
 self=$(basename "$0")
 root=$(cd "$(dirname "$0")/.." && pwd)
+# shellcheck source=bench/daemon.sh
+. "$root/bench/daemon.sh"
 
 seconds=${SOAK_SECONDS:-60}
 connections=${SOAK_CONNECTIONS:-64}
@@ -65,16 +67,7 @@ tmp=
 bvhd_pid=
 sampler_pid=
 cleanup() {
-    local pid
-    for pid in "$sampler_pid" "$bvhd_pid"; do
-        if [ -n "$pid" ] && kill -0 "$pid" 2>/dev/null; then
-            kill -TERM "$pid" 2>/dev/null || true
-            # bounded: SIGKILL after 5 s
-            for _ in $(seq 50); do kill -0 "$pid" 2>/dev/null || break; sleep 0.1; done
-            kill -KILL "$pid" 2>/dev/null || true
-        fi
-        [ -n "$pid" ] && { wait "$pid" 2>/dev/null || true; }
-    done
+    stop_bounded "$sampler_pid" "$bvhd_pid"
     [ -n "$tmp" ] && rm -rf "$tmp"
     return 0
 }
@@ -91,13 +84,7 @@ ulimit -n 16384 2>/dev/null || ulimit -n "$(ulimit -Hn)" 2>/dev/null || true
 
 "$bvhd" serve --config "$tmp/bvhd.json" --clips "$root/clips" 2>"$tmp/bvhd.log" &
 bvhd_pid=$!
-http_port=
-for _ in $(seq 100); do
-    http_port=$(sed -n 's|^bvhd: listening on http://127\.0\.0\.1:\([0-9][0-9]*\)/.*|\1|p' "$tmp/bvhd.log")
-    [ -n "$http_port" ] && break
-    kill -0 "$bvhd_pid" 2>/dev/null || break
-    sleep 0.1
-done
+http_port=$(wait_http_port "$bvhd_pid" "$tmp/bvhd.log")
 [ -n "$http_port" ] || { cat "$tmp/bvhd.log" >&2; die "bvhd did not start"; }
 url="http://127.0.0.1:$http_port"
 ws_port=$(curl -sf --max-time 5 "$url/stream-info" | sed -n 's/.*"port":\([0-9][0-9]*\).*/\1/p')
