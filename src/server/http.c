@@ -423,7 +423,7 @@ int http_start(const http_context *context, http_server **server_out, bvhd_error
     /* the headers queue() adds to every answer but the Origin's */
     const char *kept_headers[] = {"Server", "bvhd/" BVHD_VERSION,
                                   cfg->cors_origin_count > 0 ? "Vary" : NULL, "Origin", NULL};
-    s->replies = http_reply_cache_new(kept_headers);
+    s->replies = http_reply_cache_new(kept_headers, &context->stats->http_kept_responses);
     if (s->replies == NULL || handler_context_init(&s->handlers)) {
         http_reply_cache_free(s->replies);
         close(fd);

@@ -3,6 +3,7 @@
 #include "server/http_reply.h"
 
 #include <pthread.h>
+#include <stdatomic.h>
 #include <stdint.h>
 #include <stdlib.h>
 #include <string.h>
@@ -86,22 +87,25 @@ typedef struct {
     pthread_mutex_t lock;
     unsigned long clock;
     slot ways[WAYS];
-    /* texts answered once, not kept yet (addresses only, never followed:
-     * a reused address at worst keeps a text on its first answer) */
-    const frame_text *seen[WAYS];
+    /* responses answered once, not kept yet: the keys of their ETags (an
+     * address would not do: a text freed by the frame cache's evictions
+     * leaves its address to the next one, which then looked answered) */
+    uint64_t seen[WAYS];
     int seen_next;
 } set;
 
 struct http_reply_cache {
+    atomic_long *kept; /* the slots holding a response, or NULL */
     const char *headers[2 * MAX_KEPT_HEADERS + 1];
     set sets[SETS];
 };
 
-http_reply_cache *http_reply_cache_new(const char *const *headers)
+http_reply_cache *http_reply_cache_new(const char *const *headers, atomic_long *kept)
 {
     http_reply_cache *cache = calloc(1, sizeof *cache);
     if (cache == NULL)
         return NULL;
+    cache->kept = kept;
     for (int i = 0; headers[i] && headers[i + 1] && i < 2 * MAX_KEPT_HEADERS; i += 2) {
         cache->headers[i] = headers[i];
         cache->headers[i + 1] = headers[i + 1];
@@ -117,8 +121,11 @@ void http_reply_cache_free(http_reply_cache *cache)
         return;
     for (int i = 0; i < SETS; i++) {
         for (int w = 0; w < WAYS; w++)
-            if (cache->sets[i].ways[w].response)
+            if (cache->sets[i].ways[w].response) {
                 MHD_destroy_response(cache->sets[i].ways[w].response);
+                if (cache->kept)
+                    atomic_fetch_sub_explicit(cache->kept, 1, memory_order_relaxed);
+            }
         pthread_mutex_destroy(&cache->sets[i].lock);
     }
     free(cache);
@@ -131,20 +138,24 @@ bool http_reply_reusable(const http_response *out)
            out->length <= HTTP_REPLY_MAX_BYTES;
 }
 
-/* The set of a text: its address, mixed. */
-static set *set_of(http_reply_cache *cache, const frame_text *text)
+/* A response's key: FNV-1a of its ETag (unique per frame of a clip's
+ * generation) and content type, never 0. */
+static uint64_t key_of(const http_response *out)
 {
-    uint64_t key = (uint64_t)(uintptr_t)text;
-    key ^= key >> 17;
+    uint64_t key = 0xcbf29ce484222325ull;
+    for (const char *c = out->etag; *c; c++)
+        key = (key ^ (unsigned char)*c) * 0x100000001b3ull;
+    key ^= (uint64_t)(uintptr_t)out->content_type;
     key *= 0x9E3779B97F4A7C15ull;
-    return &cache->sets[(key >> 40) % SETS];
+    return key ? key : 1;
 }
 
 bool http_reply_queue_kept(http_reply_cache *cache, struct MHD_Connection *connection,
                            http_response *out, enum MHD_Result *result, size_t *length_out)
 {
     frame_text *text = out->shared_owner;
-    set *group = set_of(cache, text);
+    uint64_t key = key_of(out);
+    set *group = &cache->sets[(key >> 40) % SETS];
     if (pthread_mutex_trylock(&group->lock))
         return false;
     slot *s = NULL, *oldest = &group->ways[0];
@@ -162,12 +173,12 @@ bool http_reply_queue_kept(http_reply_cache *cache, struct MHD_Connection *conne
          * answered once, pins none of them */
         bool again = false;
         for (int w = 0; w < WAYS; w++)
-            if (group->seen[w] == text) {
-                group->seen[w] = NULL;
+            if (group->seen[w] == key) {
+                group->seen[w] = 0;
                 again = true;
             }
         if (!again) {
-            group->seen[group->seen_next] = text;
+            group->seen[group->seen_next] = key;
             group->seen_next = (group->seen_next + 1) % WAYS;
             pthread_mutex_unlock(&group->lock);
             return false;
@@ -184,6 +195,8 @@ bool http_reply_queue_kept(http_reply_cache *cache, struct MHD_Connection *conne
         s = oldest;
         if (s->response)
             MHD_destroy_response(s->response); /* alive while still being sent */
+        else if (cache->kept)
+            atomic_fetch_add_explicit(cache->kept, 1, memory_order_relaxed);
         s->text = text;
         s->content_type = out->content_type;
         memcpy(s->etag, out->etag, sizeof s->etag);

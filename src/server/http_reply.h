@@ -12,6 +12,7 @@
 #define BVHD_SERVER_HTTP_REPLY_H
 
 #include <microhttpd.h>
+#include <stdatomic.h>
 #include <stdbool.h>
 #include <stddef.h>
 
@@ -24,7 +25,7 @@
 struct MHD_Response *http_reply_new(http_response *out, size_t *length_out);
 
 /* Frame responses kept for reuse: a fixed table of HTTP_REPLY_SLOTS slots
- * in sets of 4 (a text's set comes from its address; the least recently
+ * in sets of 4 (a response's set comes from its ETag; the least recently
  * queued slot of the set gives way), each holding one response and the
  * reference to its text that the response holds. A text is kept from its
  * second answer on (within its set's recent answers), so a walk that
@@ -37,8 +38,9 @@ typedef struct http_reply_cache http_reply_cache;
 
 /* A new, empty table; NULL when out of memory. `headers` (name, value,
  * name, value, ..., NULL; static strings, at most 4 pairs) are added to
- * every kept response after Content-Type and ETag. */
-http_reply_cache *http_reply_cache_new(const char *const *headers);
+ * every kept response after Content-Type and ETag. `kept` (optional: NULL)
+ * follows the number of slots holding a response (/metrics). */
+http_reply_cache *http_reply_cache_new(const char *const *headers, atomic_long *kept);
 
 /* Destroys the kept responses (those still being sent live on until sent)
  * and the table. NULL is a no-op. */

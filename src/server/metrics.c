@@ -151,6 +151,10 @@ char *metrics_render(metrics *m)
              "took them.\n# TYPE bvhd_websocket_frames_dropped_total counter\n"
              "bvhd_websocket_frames_dropped_total %lu\n",
          atomic_load_explicit(&m->ws_frames_dropped, memory_order_relaxed));
+    emit(&t, "# HELP bvhd_http_kept_responses Frame responses kept for reuse (at most 512; "
+             "a frame's is kept from its second request on).\n"
+             "# TYPE bvhd_http_kept_responses gauge\nbvhd_http_kept_responses %ld\n",
+         atomic_load_explicit(&m->http_kept_responses, memory_order_relaxed));
     if (t.failed) {
         free(t.data);
         return NULL;

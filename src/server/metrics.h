@@ -28,6 +28,7 @@ typedef struct {
     atomic_long ws_clients;
     atomic_ulong ws_frames_sent;
     atomic_ulong ws_frames_dropped;
+    atomic_long http_kept_responses; /* frame responses kept for reuse (http_reply.h) */
 } metrics;
 
 void metrics_init(metrics *m);

@@ -1080,6 +1080,50 @@ describe('bvhd serve: built-in defaults', () => {
 
 // ---- a restart: cached validators must not match changed clips -----------
 
+describe('bvhd serve: kept frame responses', () => {
+  let root, server;
+
+  before(async () => {
+    root = tempDir('bvhd-http-kept-');
+    mkdirSync(path.join(root, 'clips'));
+    copyFileSync(path.join(projectRoot, 'clips', 'walk.bvh'), path.join(root, 'clips', 'walk.bvh'));
+    // no frame cache: every text is freed after its answer, so the next
+    // one is likely to be made at the same address
+    writeFileSync(path.join(root, 'bvhd.json'), JSON.stringify({ frame_cache_mb: 0, access_log: false }));
+    server = await startServer({
+      args: ['--config', 'bvhd.json', '--clips', 'clips', '--port', '0', '--ws-port', '0'], cwd: root,
+    });
+  });
+
+  after(async () => {
+    await stopAll();
+    if (root) rmSync(root, { recursive: true, force: true });
+  });
+
+  const kept = async () => {
+    const text = await (await fetchWithTimeout(`${server.base}/metrics`)).text();
+    const m = /^bvhd_http_kept_responses (\d+)$/m.exec(text);
+    assert.ok(m, 'no bvhd_http_kept_responses in /metrics');
+    return Number(m[1]);
+  };
+
+  test('a walk over every frame, each asked once, keeps none; a frame asked twice is kept', async () => {
+    assert.equal(await kept(), 0);
+    for (let pass = 0; pass < 2; pass++) {
+      for (let n = 0; n < 120; n++) {
+        const response = await fetchWithTimeout(`${server.base}/clips/walk/frames/${n}`);
+        assert.equal(response.status, 200);
+        await response.arrayBuffer();
+      }
+      // the second pass asks each frame again: every one is then kept (up
+      // to the 512 slots, 4 per set)
+      if (pass === 0) assert.equal(await kept(), 0, 'kept after a walk asking each frame once');
+    }
+    const after = await kept();
+    assert.ok(after > 60 && after <= 120, `${after} kept after every frame was asked twice`);
+  });
+});
+
 describe('bvhd serve: ETags across a restart', () => {
   let root;
   after(async () => {
