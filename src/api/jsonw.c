@@ -29,7 +29,7 @@ static char *room(jsonw *w, size_t need)
     return w->buf + w->length;
 }
 
-static void put(jsonw *w, const char *bytes, size_t count)
+static void put_slow(jsonw *w, const char *bytes, size_t count)
 {
     char *p = room(w, count);
     if (p)
@@ -39,11 +39,20 @@ static void put(jsonw *w, const char *bytes, size_t count)
     w->length += count;
 }
 
-static void put_char(jsonw *w, char c)
+/* The common case inline: the bytes fit. */
+static inline void put(jsonw *w, const char *bytes, size_t count)
 {
-    if (w->length < w->capacity)
-        w->buf[w->length] = c;
-    else if (room(w, 1))
+    if (w->length + count <= w->capacity) {
+        memcpy(w->buf + w->length, bytes, count);
+        w->length += count;
+    } else {
+        put_slow(w, bytes, count);
+    }
+}
+
+static inline void put_char(jsonw *w, char c)
+{
+    if (w->length < w->capacity || room(w, 1))
         w->buf[w->length] = c;
     w->length++;
 }
@@ -134,11 +143,41 @@ static size_t utf8_sequence(const unsigned char *s)
     return 0;
 }
 
-static void put_string(jsonw *w, const char *text)
+/* Bytes written as they are inside a JSON string: ASCII from 0x20 up but
+ * '"' and '\\' (1), the rest 0 (NUL ends the text). */
+#define ONES16 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1
+static const unsigned char plain_byte[256] = {
+    [0x20] = 1, 1, 0 /* '"' */, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1,
+    ONES16, ONES16,
+    1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 0 /* '\\' */, 1, 1, 1,
+    ONES16, ONES16,
+};
+#undef ONES16
+
+/* The string `text`, quoted and escaped, then `suffix` when not NUL (the
+ * ':' after a key). */
+static void put_string_then(jsonw *w, const char *text, char suffix)
 {
     static const char hex[] = "0123456789ABCDEF";
-    put_char(w, '"');
     const unsigned char *s = (const unsigned char *)text;
+    while (plain_byte[*s])
+        s++;
+    size_t plain = (size_t)(s - (const unsigned char *)text);
+    if (*s == '\0') { /* nothing to escape (names and keys): one copy */
+        size_t total = plain + 2 + (suffix != '\0');
+        char *p = room(w, total);
+        if (p) {
+            p[0] = '"';
+            memcpy(p + 1, text, plain);
+            p[plain + 1] = '"';
+            if (suffix)
+                p[plain + 2] = suffix;
+            w->length += total;
+            return;
+        }
+    }
+    s = (const unsigned char *)text;
+    put_char(w, '"');
     while (*s) {
         const unsigned char *run = s;
         while (*s >= 0x20 && *s < 0x80 && *s != '"' && *s != '\\')
@@ -180,6 +219,8 @@ static void put_string(jsonw *w, const char *text)
         s++;
     }
     put_char(w, '"');
+    if (suffix)
+        put_char(w, suffix);
 }
 
 void jsonw_key(jsonw *w, const char *key)
@@ -189,15 +230,14 @@ void jsonw_key(jsonw *w, const char *key)
         return;
     }
     value_start(w);
-    put_string(w, key);
-    put_char(w, ':');
+    put_string_then(w, key, ':');
     w->after_key = true;
 }
 
 void jsonw_string(jsonw *w, const char *text)
 {
     value_start(w);
-    put_string(w, text);
+    put_string_then(w, text, '\0');
 }
 
 /* ---- numbers and the rest ----------------------------------------------- */
@@ -240,16 +280,24 @@ void jsonw_reals_known(jsonw *w, const double *values, size_t count, const doubl
         /* all known: one run of texts, commas included */
         put(w, known_text, known_ends[count - 1] - ends_base);
     } else {
-        unsigned from = 0;
-        for (size_t i = 0; i < count; i++) {
-            unsigned end = known_ends[i] - ends_base;
+        /* each run of known values is one copy of their texts */
+        unsigned from = 0; /* where the text of known[i] starts */
+        for (size_t i = 0; i < count;) {
             if (i)
                 put_char(w, ',');
-            if (memcmp(&values[i], &known[i], sizeof *values) == 0)
+            size_t k = i;
+            while (k < count && memcmp(&values[k], &known[k], sizeof *values) == 0)
+                k++;
+            if (k > i) {
+                unsigned end = known_ends[k - 1] - ends_base;
                 put(w, known_text + from, end - from);
-            else
+                from = end + 1;
+                i = k;
+            } else {
                 put_real(w, values[i]);
-            from = end + 1;
+                from = known_ends[i] - ends_base + 1;
+                i++;
+            }
         }
     }
     if (count)
