@@ -689,7 +689,11 @@ static int solve(const bvh_clip *clip, ik_clip_cache *cache, const ik_request *r
         ik_plan_free(plan);
         return rc;
     }
-    fk_pose(clip, out_r, out_t, pos, ori);
+    if (from_texts) /* the starting pose's FK is kept with its texts */
+        fk_pose_from(clip, out_r, out_t, in_r, in_t, texts->texts->values,
+                     texts->texts->values + joints * 3, pos, ori);
+    else
+        fk_pose(clip, out_r, out_t, pos, ori);
     if (from_texts)
         bvh_pose_to_channels_from(clip, out_r, out_t, in_r, in_t,
                                   texts->texts->values + joints * 11 + 3, row);

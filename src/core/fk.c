@@ -1,6 +1,10 @@
 /* fk.c - forward kinematics: per pose (scalar) and whole clip (fk_block). */
 #include "fk.h"
 
+#include <stdbool.h>
+#include <stdint.h>
+#include <string.h>
+
 #include "clip_local.h"
 #include "fk_block.h"
 #include "quat.h"
@@ -32,6 +36,52 @@ void fk_pose(const bvh_clip *clip, const double *local_rotations,
         const double *r = local_rotations + 4 * j;
         const double *l = local_translations + 3 * j;
         fk_joint(joints[j].parent, j, r, l, positions, orientations);
+    }
+}
+
+/* Whether the `count` doubles are the same bits (no early exit: the
+ * counts are 3 and 4). */
+static inline bool same_doubles(const double *a, const double *b, int count)
+{
+    uint64_t differ = 0;
+    for (int i = 0; i < count; i++) {
+        uint64_t x, y;
+        memcpy(&x, &a[i], sizeof x);
+        memcpy(&y, &b[i], sizeof y);
+        differ |= x ^ y;
+    }
+    return differ == 0;
+}
+
+enum { FK_FROM_MAX_JOINTS = 512 };
+
+void fk_pose_from(const bvh_clip *clip, const double *local_rotations,
+                  const double *local_translations, const double *base_rotations,
+                  const double *base_translations, const double *base_positions,
+                  const double *base_orientations, double *positions, double *orientations)
+{
+    if (clip->joint_count > FK_FROM_MAX_JOINTS) {
+        fk_pose(clip, local_rotations, local_translations, positions, orientations);
+        return;
+    }
+    /* computed[j]: joint j's result was computed, so may differ from the
+     * base's; fk_joint reads only the local pose and the parent's result */
+    bool computed[FK_FROM_MAX_JOINTS];
+    const bvh_joint *joints = clip->joints;
+    for (int j = 0; j < clip->joint_count; j++) {
+        const double *r = local_rotations + 4 * j;
+        const double *l = local_translations + 3 * j;
+        int parent = joints[j].parent;
+        bool compute = (parent >= 0 && computed[parent]) ||
+                       !same_doubles(r, base_rotations + 4 * j, 4) ||
+                       !same_doubles(l, base_translations + 3 * j, 3);
+        computed[j] = compute;
+        if (compute) {
+            fk_joint(parent, j, r, l, positions, orientations);
+        } else {
+            vec3_copy(positions + 3 * j, base_positions + 3 * j);
+            quat_copy(orientations + 4 * j, base_orientations + 4 * j);
+        }
     }
 }
 

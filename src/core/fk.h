@@ -21,6 +21,17 @@
 void fk_pose(const bvh_clip *clip, const double *local_rotations,
              const double *local_translations, double *positions, double *orientations);
 
+/* fk_pose of (local_rotations, local_translations), bit for bit, given
+ * base_positions and base_orientations that are fk_pose of another pose
+ * (base_rotations, base_translations): a joint whose local rotation and
+ * translation are that pose's bits and whose parent's result is the base's
+ * bits is copied from the base instead of computed (an IK solution differs
+ * from its starting pose in one chain). */
+void fk_pose_from(const bvh_clip *clip, const double *local_rotations,
+                  const double *local_translations, const double *base_rotations,
+                  const double *base_translations, const double *base_positions,
+                  const double *base_orientations, double *positions, double *orientations);
+
 /* The rest pose (T-pose): every R_i = I and every L_i = OFFSET. */
 void fk_rest(const bvh_clip *clip, double *positions, double *orientations);
 

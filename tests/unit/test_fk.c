@@ -516,6 +516,59 @@ static void test_whole_clip_paths_match_fk_frame(void **state)
     assert_int_equal(failures, 0);
 }
 
+/* A root with two branches, one of two joints (for fk_pose_from). */
+static const char MANY_TURNS_BRANCHED[] =
+    "HIERARCHY\n"
+    "ROOT A\n{\n  OFFSET 0 0 0\n  CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation "
+    "Yrotation\n"
+    "  JOINT B\n  {\n    OFFSET 0 10 0\n    CHANNELS 3 Xrotation Yrotation Zrotation\n"
+    "    JOINT C\n    {\n      OFFSET 1 2 3\n      CHANNELS 3 Zrotation Xrotation Yrotation\n"
+    "      End Site\n      {\n        OFFSET 3 4 5\n      }\n    }\n  }\n"
+    "  JOINT D\n  {\n    OFFSET -4 1 0\n    CHANNELS 3 Yrotation Xrotation Zrotation\n"
+    "    End Site\n    {\n      OFFSET 0 -2 1\n    }\n  }\n}\n"
+    "MOTION\nFrames: 3\nFrame Time: 0.1\n"
+    "1 2 3 10 20 30 40 50 60 -70 80 -90 15 25 35\n"
+    "-1 0.5 7 -33 12.5 0 1 -2 3 45 45 45 -5 6 -7\n"
+    "0 0 0 0 0 0 0 0 0 0 0 0 0 0 0\n";
+
+/* fk_pose_from: for every mix of two frames' local poses joint by joint
+ * (each joint from frame `a` or `b`), the bits of fk_pose, with frame a as
+ * the base; a changed joint's children are recomputed even when their own
+ * local pose is the base's. */
+static void test_pose_from_matches_fk_pose(void **state)
+{
+    (void)state;
+    bvh_clip *clip = support_parse_text(MANY_TURNS_BRANCHED);
+    int n = clip->joint_count;
+    assert_true(n <= 16);
+    double base_r[16 * 4], base_t[16 * 3], other_r[16 * 4], other_t[16 * 3];
+    double base_p[16 * 3], base_q[16 * 4], r[16 * 4], t[16 * 3];
+    double want_p[16 * 3], want_q[16 * 4], got_p[16 * 3], got_q[16 * 4];
+    int mixes = 0;
+    for (int a = 0; a < clip->frame_count; a++) {
+        assert_int_equal(bvh_clip_frame_pose(clip, a, base_r, base_t), 0);
+        fk_pose(clip, base_r, base_t, base_p, base_q);
+        int b = (a + 1) % clip->frame_count;
+        assert_int_equal(bvh_clip_frame_pose(clip, b, other_r, other_t), 0);
+        for (unsigned mask = 0; mask < 1u << n; mask++) {
+            for (int j = 0; j < n; j++) {
+                bool from_b = mask >> j & 1;
+                memcpy(r + 4 * j, (from_b ? other_r : base_r) + 4 * j, 4 * sizeof(double));
+                memcpy(t + 3 * j, (from_b ? other_t : base_t) + 3 * j, 3 * sizeof(double));
+            }
+            fk_pose(clip, r, t, want_p, want_q);
+            memset(got_p, 0xa5, sizeof got_p);
+            memset(got_q, 0xa5, sizeof got_q);
+            fk_pose_from(clip, r, t, base_r, base_t, base_p, base_q, got_p, got_q);
+            assert_memory_equal(got_p, want_p, (size_t)n * 3 * sizeof(double));
+            assert_memory_equal(got_q, want_q, (size_t)n * 4 * sizeof(double));
+            mixes++;
+        }
+    }
+    assert_int_equal(mixes, clip->frame_count << n);
+    bvh_clip_free(clip);
+}
+
 /* Angles of many turns, ties to even in the whole-degree rounding and
  * values beyond the vector path's range (redone by the scalar path): the
  * same bits on every path, and the rotation of the angle reduced modulo
@@ -729,6 +782,7 @@ int main(void)
         cmocka_unit_test(test_fk_matches_reference_on_chain),
         cmocka_unit_test(test_fk_accuracy_on_shared_corpus),
         cmocka_unit_test(test_whole_clip_paths_match_fk_frame),
+        cmocka_unit_test(test_pose_from_matches_fk_pose),
         cmocka_unit_test(test_angles_of_many_turns),
         cmocka_unit_test(test_f32_accuracy_on_shared_corpus),
         cmocka_unit_test(test_f32_angles_of_many_turns),
