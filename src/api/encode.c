@@ -177,17 +177,18 @@ static void reals_from(jsonw *w, const double *values, size_t count, const api_p
                       pose->ends + first, start);
 }
 
-/* Whether the `count` doubles are the same bits. */
-static bool same_bits(const double *a, const double *b, size_t count)
+/* Whether the `count` doubles are the same bits (no early exit: the
+ * counts are 3 and 4). */
+static inline bool same_bits(const double *a, const double *b, size_t count)
 {
+    uint64_t differ = 0;
     for (size_t i = 0; i < count; i++) {
         uint64_t x, y;
         memcpy(&x, &a[i], sizeof x);
         memcpy(&y, &b[i], sizeof y);
-        if (x != y)
-            return false;
+        differ |= x ^ y;
     }
-    return true;
+    return differ == 0;
 }
 
 /* `count` width-vectors [[...],...] whose values start at index `first` of
@@ -227,56 +228,56 @@ void api_ik_result_write_pose(jsonw *w, const ik_solution *s, const char *clip_i
                  (size_t)pose->count != joints * 11 + 3 + (size_t)clip->channel_count))
         pose = NULL;
     jsonw_object_begin(w);
-    jsonw_key(w, "solver");
+    JSONW_KEY(w, "solver");
     jsonw_string(w, ik_solver_name(s->solver));
-    jsonw_key(w, "reached");
+    JSONW_KEY(w, "reached");
     jsonw_bool(w, s->reached);
-    jsonw_key(w, "error");
+    JSONW_KEY(w, "error");
     jsonw_real(w, s->error);
-    jsonw_key(w, "tolerance");
+    JSONW_KEY(w, "tolerance");
     jsonw_real(w, s->tolerance);
-    jsonw_key(w, "iterations");
+    JSONW_KEY(w, "iterations");
     jsonw_int(w, s->iterations);
-    jsonw_key(w, "trace");
+    JSONW_KEY(w, "trace");
     jsonw_reals(w, s->trace, (size_t)(s->iterations > 0 ? s->iterations : 0));
-    jsonw_key(w, "elapsed_us");
+    JSONW_KEY(w, "elapsed_us");
     jsonw_real(w, s->elapsed_us);
-    jsonw_key(w, "chain");
+    JSONW_KEY(w, "chain");
     jsonw_array_begin(w);
     for (int k = 0; k < s->chain_count; k++)
         jsonw_string(w, clip->joints[s->chain[k]].name);
     jsonw_array_end(w);
-    jsonw_key(w, "space");
+    JSONW_KEY(w, "space");
     jsonw_string(w, ik_space_name(s->space));
-    jsonw_key(w, "target");
+    JSONW_KEY(w, "target");
     jsonw_reals(w, s->target, 3);
-    jsonw_key(w, "frame");
+    JSONW_KEY(w, "frame");
     /* the FRAME object, as api_frame_write writes it */
     jsonw_object_begin(w);
-    jsonw_key(w, "frame");
+    JSONW_KEY(w, "frame");
     jsonw_int(w, s->frame);
-    jsonw_key(w, "time");
+    JSONW_KEY(w, "time");
     jsonw_real(w, s->time_s);
-    jsonw_key(w, "positions");
+    JSONW_KEY(w, "positions");
     vectors_from(w, s->positions, clip->joint_count, 3, pose, 0, 0);
-    jsonw_key(w, "orientations");
+    JSONW_KEY(w, "orientations");
     vectors_from(w, s->orientations, clip->joint_count, 4, pose, joints * 3, joints);
     jsonw_object_end(w);
-    jsonw_key(w, "rotations");
+    JSONW_KEY(w, "rotations");
     vectors_from(w, s->rotations, clip->joint_count, 4, pose, joints * 7, joints * 2);
-    jsonw_key(w, "root_position");
+    JSONW_KEY(w, "root_position");
     reals_from(w, s->root_position, 3, pose, joints * 11);
-    jsonw_key(w, "channels");
+    JSONW_KEY(w, "channels");
     reals_from(w, s->channels, (size_t)clip->channel_count, pose, joints * 11 + 3);
-    jsonw_key(w, "limits");
+    JSONW_KEY(w, "limits");
     jsonw_string(w, ik_limits_mode_name(s->limits));
-    jsonw_key(w, "pole");
+    JSONW_KEY(w, "pole");
     if (s->has_pole)
         jsonw_reals(w, s->pole, 3);
     else
         jsonw_null(w);
     if (clip_id) {
-        jsonw_key(w, "clip");
+        JSONW_KEY(w, "clip");
         jsonw_string(w, clip_id);
     }
     jsonw_object_end(w);

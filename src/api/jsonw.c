@@ -8,12 +8,9 @@
 
 /* ---- bytes -------------------------------------------------------------- */
 
-/* Room for `need` more bytes at buf + length: the pointer, or NULL when
- * they do not fit (fixed mode: counted only) or memory ran out. */
-static char *room(jsonw *w, size_t need)
+/* room's growing part: `need` bytes do not fit. */
+static char *room_grow(jsonw *w, size_t need)
 {
-    if (w->length + need <= w->capacity)
-        return w->buf + w->length;
     if (!w->growing || w->failed)
         return NULL;
     size_t capacity = w->capacity ? w->capacity : 256;
@@ -27,6 +24,15 @@ static char *room(jsonw *w, size_t need)
     w->buf = grown;
     w->capacity = capacity - 1; /* one byte kept for jsonw_take's NUL */
     return w->buf + w->length;
+}
+
+/* Room for `need` more bytes at buf + length: the pointer, or NULL when
+ * they do not fit (fixed mode: counted only) or memory ran out. */
+static inline char *room(jsonw *w, size_t need)
+{
+    if (w->length + need <= w->capacity)
+        return w->buf + w->length;
+    return room_grow(w, need);
 }
 
 static void put_slow(jsonw *w, const char *bytes, size_t count)
@@ -60,7 +66,7 @@ static inline void put_char(jsonw *w, char c)
 /* ---- structure ------------------------------------------------------------ */
 
 /* Before a value: the comma between items (not after a key). */
-static void value_start(jsonw *w)
+static inline void value_start(jsonw *w)
 {
     if (w->after_key) {
         w->after_key = false;
@@ -234,6 +240,17 @@ void jsonw_key(jsonw *w, const char *key)
     w->after_key = true;
 }
 
+void jsonw_key_quoted(jsonw *w, const char *quoted, size_t length)
+{
+    if (w->after_key || w->depth <= 0) {
+        w->failed = true;
+        return;
+    }
+    value_start(w);
+    put(w, quoted, length);
+    w->after_key = true;
+}
+
 void jsonw_string(jsonw *w, const char *text)
 {
     value_start(w);
@@ -276,11 +293,9 @@ void jsonw_reals_known(jsonw *w, const double *values, size_t count, const doubl
                        const char *known_text, const unsigned *known_ends, unsigned ends_base)
 {
     jsonw_array_begin(w);
-    if (count && memcmp(values, known, count * sizeof *values) == 0) {
-        /* all known: one run of texts, commas included */
-        put(w, known_text, known_ends[count - 1] - ends_base);
-    } else {
-        /* each run of known values is one copy of their texts */
+    {
+        /* each run of known values is one copy of their texts, commas
+         * included (all known: the whole array in one copy) */
         unsigned from = 0; /* where the text of known[i] starts */
         for (size_t i = 0; i < count;) {
             if (i)

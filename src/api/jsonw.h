@@ -49,6 +49,11 @@ void jsonw_array_begin(jsonw *w);
 void jsonw_array_end(jsonw *w);
 /* An object key (NUL-terminated); the next call writes its value. */
 void jsonw_key(jsonw *w, const char *key);
+/* A key given as its whole text, quotes and colon included ("\"name\":",
+ * `length` bytes), for keys known to need no escaping: jsonw_key without
+ * the scan. JSONW_KEY(w, "name") passes a literal's. */
+void jsonw_key_quoted(jsonw *w, const char *quoted, size_t length);
+#define JSONW_KEY(w, name) jsonw_key_quoted((w), "\"" name "\":", sizeof("\"" name "\":") - 1)
 void jsonw_string(jsonw *w, const char *text);
 void jsonw_real(jsonw *w, double value);
 void jsonw_int(jsonw *w, long long value);

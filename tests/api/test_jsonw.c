@@ -81,6 +81,57 @@ static void test_strings_escaped_as_jansson(void **state)
     json_decref(expected);
 }
 
+/* Keys (jsonw_key and JSONW_KEY) and strings with and without escapes at
+ * every capacity up to the text's length: the length needed, nothing past
+ * capacity, and at full capacity jansson's bytes. */
+static void write_keys_and_strings(jsonw *w)
+{
+    jsonw_object_begin(w);
+    JSONW_KEY(w, "solver");
+    jsonw_string(w, "ccd");
+    jsonw_key(w, "chain");
+    jsonw_array_begin(w);
+    jsonw_string(w, "LeftUpLeg");
+    jsonw_string(w, "tab\there \"quoted\" \x7f caf\xc3\xa9");
+    jsonw_string(w, "");
+    jsonw_array_end(w);
+    JSONW_KEY(w, "limits");
+    jsonw_string(w, "human");
+    jsonw_key(w, "k\n");
+    jsonw_null(w);
+    jsonw_object_end(w);
+}
+
+static void test_keys_and_strings_fixed_buffer(void **state)
+{
+    (void)state;
+    json_t *object = json_pack("{s:s, s:[s,s,s], s:s, s:n}", "solver", "ccd", "chain",
+                               "LeftUpLeg", "tab\there \"quoted\" \x7f caf\xc3\xa9", "",
+                               "limits", "human", "k\n");
+    assert_non_null(object);
+    char *expected = dump(object, 7);
+    size_t length = strlen(expected);
+    char *buf = malloc(length + 16);
+    for (size_t capacity = 0; capacity <= length; capacity++) {
+        memset(buf, 0xA5, length + 16);
+        jsonw w;
+        jsonw_init(&w, capacity ? buf : NULL, capacity, 7);
+        write_keys_and_strings(&w);
+        assert_int_equal(jsonw_finish(&w), length);
+        for (size_t i = capacity; i < length + 16; i++)
+            assert_int_equal((unsigned char)buf[i], 0xA5);
+        if (capacity == length)
+            assert_memory_equal(buf, expected, length);
+    }
+    jsonw w;
+    jsonw_init_growing(&w, 1, 7);
+    write_keys_and_strings(&w);
+    assert_same_as_jansson(&w, object, 7);
+    free(buf);
+    free(expected);
+    json_decref(object);
+}
+
 static void test_invalid_utf8_and_non_finite(void **state)
 {
     (void)state;
@@ -236,6 +287,7 @@ int main(void)
 {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_strings_escaped_as_jansson),
+        cmocka_unit_test(test_keys_and_strings_fixed_buffer),
         cmocka_unit_test(test_invalid_utf8_and_non_finite),
         cmocka_unit_test(test_values_and_nesting),
         cmocka_unit_test(test_misuse_fails),
