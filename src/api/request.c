@@ -39,32 +39,45 @@ static api_code bad(api_error *err, const char *path, const char *what)
     return api_fail(err, API_E_BAD_ARGUMENT, "%s: %s", path, what);
 }
 
-/* Refuse any key of `object` that is not in `known` (NULL-terminated). */
-static api_code only_known(json_t *object, const char *base, const char *const *known,
-                           api_error *err)
+/* Refuse any key of `object` that is not in `known` (NULL-terminated);
+ * when `values` is not NULL, values[i] is the value of key known[i] (or
+ * stays as it is: NULL from the caller when absent). One pass over the
+ * object instead of a hash lookup per field. */
+static api_code collect_fields(json_t *object, const char *base, const char *const *known,
+                               json_t **values, api_error *err)
 {
     const char *key;
     json_t *value;
     json_object_foreach(object, key, value) {
-        bool ok = false;
-        for (const char *const *k = known; *k && !ok; k++)
-            ok = strcmp(key, *k) == 0;
-        if (!ok) {
+        int found = -1;
+        for (int k = 0; known[k] && found < 0; k++)
+            if (key[0] == known[k][0] && strcmp(key, known[k]) == 0)
+                found = k;
+        if (found < 0) {
             char path[PATH_MAX_TEXT];
             path_key(path, base, key);
             return bad(err, path, "unknown field");
         }
+        if (values)
+            values[found] = value;
     }
     return API_OK;
 }
 
+static api_code only_known(json_t *object, const char *base, const char *const *known,
+                           api_error *err)
+{
+    return collect_fields(object, base, known, NULL, err);
+}
+
 /* Field readers: absent fields leave *out as it is and return API_OK. */
 
-static api_code read_number(json_t *object, const char *base, const char *key, double lo,
-                            double hi, const char *what, double *out, bool *present,
-                            api_error *err)
+/* The readers take the field's value (NULL: absent); `key` names it in
+ * errors. The object_* wrappers look it up in an object first. */
+static api_code read_number_v(json_t *v, const char *base, const char *key, double lo,
+                              double hi, const char *what, double *out, bool *present,
+                              api_error *err)
 {
-    json_t *v = json_object_get(object, key);
     if (present)
         *present = v != NULL;
     if (v == NULL)
@@ -79,11 +92,18 @@ static api_code read_number(json_t *object, const char *base, const char *key, d
     return API_OK;
 }
 
-static api_code read_integer(json_t *object, const char *base, const char *key, long long lo,
-                             long long hi, const char *what, long long *out, bool *present,
-                             api_error *err)
+static api_code read_number(json_t *object, const char *base, const char *key, double lo,
+                            double hi, const char *what, double *out, bool *present,
+                            api_error *err)
 {
-    json_t *v = json_object_get(object, key);
+    return read_number_v(json_object_get(object, key), base, key, lo, hi, what, out, present,
+                         err);
+}
+
+static api_code read_integer_v(json_t *v, const char *base, const char *key, long long lo,
+                               long long hi, const char *what, long long *out, bool *present,
+                               api_error *err)
+{
     if (present)
         *present = v != NULL;
     if (v == NULL)
@@ -97,10 +117,17 @@ static api_code read_integer(json_t *object, const char *base, const char *key, 
     return API_OK;
 }
 
-static api_code read_bool(json_t *object, const char *base, const char *key, bool *out,
-                          api_error *err)
+static api_code read_integer(json_t *object, const char *base, const char *key, long long lo,
+                             long long hi, const char *what, long long *out, bool *present,
+                             api_error *err)
 {
-    json_t *v = json_object_get(object, key);
+    return read_integer_v(json_object_get(object, key), base, key, lo, hi, what, out, present,
+                          err);
+}
+
+static api_code read_bool_v(json_t *v, const char *base, const char *key, bool *out,
+                            api_error *err)
+{
     if (v == NULL)
         return API_OK;
     if (!json_is_boolean(v)) {
@@ -112,11 +139,16 @@ static api_code read_bool(json_t *object, const char *base, const char *key, boo
     return API_OK;
 }
 
-/* A string of at most size - 1 bytes (no NUL inside) into out. */
-static api_code read_string(json_t *object, const char *base, const char *key, bool required,
-                            const char *what, char *out, size_t size, api_error *err)
+static api_code read_bool(json_t *object, const char *base, const char *key, bool *out,
+                          api_error *err)
 {
-    json_t *v = json_object_get(object, key);
+    return read_bool_v(json_object_get(object, key), base, key, out, err);
+}
+
+/* A string of at most size - 1 bytes (no NUL inside) into out. */
+static api_code read_string_v(json_t *v, const char *base, const char *key, bool required,
+                              const char *what, char *out, size_t size, api_error *err)
+{
     if (v == NULL && !required)
         return API_OK;
     if (!json_is_string(v) || json_string_length(v) >= size ||
@@ -129,11 +161,17 @@ static api_code read_string(json_t *object, const char *base, const char *key, b
     return API_OK;
 }
 
-/* [x, y, z] of finite numbers. */
-static api_code read_point(json_t *object, const char *base, const char *key, bool required,
-                           double point[3], bool *present, api_error *err)
+static api_code read_string(json_t *object, const char *base, const char *key, bool required,
+                            const char *what, char *out, size_t size, api_error *err)
 {
-    json_t *v = json_object_get(object, key);
+    return read_string_v(json_object_get(object, key), base, key, required, what, out, size,
+                         err);
+}
+
+/* [x, y, z] of finite numbers. */
+static api_code read_point_v(json_t *v, const char *base, const char *key, bool required,
+                             double point[3], bool *present, api_error *err)
+{
     if (present)
         *present = v != NULL;
     if (v == NULL && !required)
@@ -151,6 +189,12 @@ static api_code read_point(json_t *object, const char *base, const char *key, bo
         return bad(err, path, "must be [x, y, z] of finite numbers");
     }
     return API_OK;
+}
+
+static api_code read_point(json_t *object, const char *base, const char *key, bool required,
+                           double point[3], bool *present, api_error *err)
+{
+    return read_point_v(json_object_get(object, key), base, key, required, point, present, err);
 }
 
 /* Parse JSON text into an object; bad_json with line and column. */
@@ -187,11 +231,13 @@ static json_t *load_object(const char *text, size_t length, const char *const *k
 #define IK_GOAL_FIELDS \
     "start", "end", "target", "space", "solver", "iterations", "tolerance", "damping", "pole", \
         "limits"
+/* the indices of IK_GOAL_FIELDS (read_goal's values) */
+enum { G_START, G_END, G_TARGET, G_SPACE, G_SOLVER, G_ITERATIONS, G_TOLERANCE, G_DAMPING, G_POLE,
+       G_LIMITS, G_COUNT };
 
-static api_code read_limits(json_t *object, ik_goal *goal, api_error *err)
+static api_code read_limits(json_t *list, ik_goal *goal, api_error *err)
 {
     static const char *const known[] = {"joint", "max_angle", "euler_min", "euler_max", NULL};
-    json_t *list = json_object_get(object, "limits");
     goal->limits_mode = IK_LIMITS_HUMAN; /* the default when absent */
     if (list == NULL)
         return API_OK;
@@ -252,19 +298,20 @@ static void goal_clear(ik_goal *goal)
     memset(goal, 0, offsetof(ik_goal, limits));
 }
 
-static api_code read_goal(json_t *object, ik_goal *goal, api_error *err)
+/* The goal from the values of IK_GOAL_FIELDS (g[G_...], NULL: absent). */
+static api_code read_goal(json_t *const g[G_COUNT], ik_goal *goal, api_error *err)
 {
     goal_clear(goal);
-    api_code rc = read_string(object, "$", "start", true, "must be a joint name", goal->start,
-                              sizeof goal->start, err);
+    api_code rc = read_string_v(g[G_START], "$", "start", true, "must be a joint name",
+                                goal->start, sizeof goal->start, err);
     if (!rc)
-        rc = read_string(object, "$", "end", true, "must be a joint name", goal->end,
-                         sizeof goal->end, err);
+        rc = read_string_v(g[G_END], "$", "end", true, "must be a joint name", goal->end,
+                           sizeof goal->end, err);
     if (!rc)
-        rc = read_point(object, "$", "target", true, goal->target, NULL, err);
+        rc = read_point_v(g[G_TARGET], "$", "target", true, goal->target, NULL, err);
     if (rc)
         return rc;
-    json_t *space = json_object_get(object, "space");
+    json_t *space = g[G_SPACE];
     if (space) {
         const char *name = json_string_value(space);
         if (name && strcmp(name, "world") == 0)
@@ -274,7 +321,7 @@ static api_code read_goal(json_t *object, ik_goal *goal, api_error *err)
         else
             return bad(err, "$.space", "must be \"world\" or \"root\"");
     }
-    json_t *solver = json_object_get(object, "solver");
+    json_t *solver = g[G_SOLVER];
     if (solver) {
         int id = json_is_string(solver) ? ik_solver_parse(json_string_value(solver)) : -1;
         if (id < 0)
@@ -284,21 +331,21 @@ static api_code read_goal(json_t *object, ik_goal *goal, api_error *err)
     long long iterations = 0;
     /* a constant, not an snprintf per request */
     _Static_assert(IK_MAX_ITERATIONS == 10000, "the message below names IK_MAX_ITERATIONS");
-    rc = read_integer(object, "$", "iterations", 1, IK_MAX_ITERATIONS,
-                      "must be an integer from 1 to 10000", &iterations, NULL, err);
+    rc = read_integer_v(g[G_ITERATIONS], "$", "iterations", 1, IK_MAX_ITERATIONS,
+                        "must be an integer from 1 to 10000", &iterations, NULL, err);
     goal->options.max_iterations = (int)iterations;
     if (!rc)
-        rc = read_number(object, "$", "tolerance", 1e-300, 1e300,
-                         "must be a positive number (clip units)", &goal->options.tolerance, NULL,
-                         err);
+        rc = read_number_v(g[G_TOLERANCE], "$", "tolerance", 1e-300, 1e300,
+                           "must be a positive number (clip units)", &goal->options.tolerance,
+                           NULL, err);
     if (!rc)
-        rc = read_number(object, "$", "damping", 1e-300, 1e300, "must be a positive number",
-                         &goal->options.damping, NULL, err);
+        rc = read_number_v(g[G_DAMPING], "$", "damping", 1e-300, 1e300,
+                           "must be a positive number", &goal->options.damping, NULL, err);
     if (!rc)
-        rc = read_point(object, "$", "pole", false, goal->options.pole, &goal->options.has_pole,
-                        err);
+        rc = read_point_v(g[G_POLE], "$", "pole", false, goal->options.pole,
+                          &goal->options.has_pole, err);
     if (!rc)
-        rc = read_limits(object, goal, err);
+        rc = read_limits(g[G_LIMITS], goal, err);
     return rc;
 }
 
@@ -420,6 +467,8 @@ int api_decode_ik(const char *body, size_t length, ik_http_request *out, api_err
 {
     static const char *const known[] = {"clip", "frame", "t", "loop", "rest", "channels",
                                         IK_GOAL_FIELDS, NULL};
+    enum { K_CLIP, K_FRAME, K_T, K_LOOP, K_REST, K_CHANNELS, K_GOAL, K_COUNT = K_GOAL + G_COUNT };
+    _Static_assert(sizeof known / sizeof known[0] == K_COUNT + 1, "known[] and K_ agree");
     /* all zero but the goal's limits table (see goal_clear) */
     memset(out->clip, 0, sizeof out->clip);
     ik_goal *goal = &out->ik.goal;
@@ -428,33 +477,38 @@ int api_decode_ik(const char *body, size_t length, ik_http_request *out, api_err
            sizeof out->ik - offsetof(ik_request, source));
     out->channels = NULL;
     out->channel_count = 0;
-    json_t *object = load_object(body, length, known, err);
+    json_t *object = load_object(body, length, NULL, err);
     if (object == NULL)
         return err ? err->code : API_E_BAD_JSON;
-    api_code rc = read_string(object, "$", "clip", true, "must be a clip id string", out->clip,
-                              sizeof out->clip, err);
-    json_t *frame = json_object_get(object, "frame"), *t = json_object_get(object, "t"),
-           *rest = json_object_get(object, "rest"), *channels = json_object_get(object, "channels");
+    json_t *values[K_COUNT] = {0};
+    if (collect_fields(object, "$", known, values, err)) {
+        json_decref(object);
+        return err ? err->code : API_E_BAD_JSON; /* as load_object refusing it */
+    }
+    api_code rc = read_string_v(values[K_CLIP], "$", "clip", true, "must be a clip id string",
+                                out->clip, sizeof out->clip, err);
+    json_t *frame = values[K_FRAME], *t = values[K_T], *rest = values[K_REST],
+           *channels = values[K_CHANNELS];
     if (!rc && (frame != NULL) + (t != NULL) + (rest != NULL) + (channels != NULL) > 1)
         rc = bad(err, "$", "give at most one of \"frame\", \"t\", \"rest\" and \"channels\"");
-    if (!rc && json_object_get(object, "loop") && t == NULL)
+    if (!rc && values[K_LOOP] && t == NULL)
         rc = bad(err, "$.loop", "applies to \"t\" only");
     ik_request *ik = &out->ik;
     if (!rc)
-        rc = read_goal(object, &ik->goal, err);
+        rc = read_goal(values + K_GOAL, &ik->goal, err);
     if (rc) {
         /* nothing more */
     } else if (frame) {
         long long n = 0;
-        rc = read_integer(object, "$", "frame", 0, INT_MAX, "must be a frame number (>= 0)", &n,
-                          NULL, err);
+        rc = read_integer_v(frame, "$", "frame", 0, INT_MAX, "must be a frame number (>= 0)", &n,
+                            NULL, err);
         ik->source = IK_POSE_FRAME;
         ik->frame = (int)n;
     } else if (t) {
-        rc = read_number(object, "$", "t", -1e300, 1e300, "must be a finite number of seconds",
-                         &ik->time_s, NULL, err);
+        rc = read_number_v(t, "$", "t", -1e300, 1e300, "must be a finite number of seconds",
+                           &ik->time_s, NULL, err);
         if (!rc)
-            rc = read_bool(object, "$", "loop", &ik->loop, err);
+            rc = read_bool_v(values[K_LOOP], "$", "loop", &ik->loop, err);
         ik->source = IK_POSE_TIME;
     } else if (rest) {
         if (!json_is_true(rest))
@@ -636,11 +690,13 @@ int api_decode_message(const char *text, size_t length, api_message *out, api_er
         case MSG_SUBSCRIBE:
             rc = read_subscribe(m, &out->as.subscribe, err);
             break;
-        case MSG_IK:
-            rc = only_known(m, "$", ik_known, err);
+        case MSG_IK: {
+            json_t *values[1 + G_COUNT] = {0};
+            rc = collect_fields(m, "$", ik_known, values, err);
             if (!rc)
-                rc = read_goal(m, &out->as.ik, err);
+                rc = read_goal(values + 1, &out->as.ik, err);
             break;
+        }
         case MSG_SEEK:
             rc = read_seek(m, &out->as.seek, err);
             break;
