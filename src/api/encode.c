@@ -191,6 +191,16 @@ static inline bool same_bits(const double *a, const double *b, size_t count)
     return differ == 0;
 }
 
+/* same_bits of one vector, unrolled for POST /ik's widths (3 and 4). */
+static inline bool same_vector(const double *a, const double *b, size_t width)
+{
+    if (width == 3)
+        return same_bits(a, b, 3);
+    if (width == 4)
+        return same_bits(a, b, 4);
+    return same_bits(a, b, width);
+}
+
 /* `count` width-vectors [[...],...] whose values start at index `first` of
  * the pose and whose vectors at vector `vector_first`: each run of vectors
  * that are all the pose's is one copy of their texts; the others are
@@ -203,7 +213,8 @@ static void vectors_from(jsonw *w, const double *values, int count, int width,
     for (int j = 0; j < count;) {
         int k = j;
         while (pose && k < count &&
-               same_bits(values + wide * (size_t)k, pose->values + first + wide * (size_t)k, wide))
+               same_vector(values + wide * (size_t)k, pose->values + first + wide * (size_t)k,
+                           wide))
             k++;
         if (k > j) {
             size_t v = vector_first + (size_t)j;
