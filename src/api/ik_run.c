@@ -668,8 +668,12 @@ static int solve(const bvh_clip *clip, ik_clip_cache *cache, const ik_request *r
     int frame_number;
     double time_s, target_world[3];
     bool from_texts = texts && request->source == IK_POSE_FRAME && texts->frame == request->frame;
-    if (from_texts) { /* the frame's pose, as starting_pose would compute it */
-        memcpy(in_r, texts->pose, joints * 7 * sizeof *in_r);
+    /* the starting pose: the kept one of the frame (as starting_pose would
+     * compute it, read in place), or computed into in_r, in_t */
+    const double *start_r = in_r, *start_t = in_t;
+    if (from_texts) {
+        start_r = texts->pose;
+        start_t = texts->pose + joints * 4;
         frame_number = request->frame;
         time_s = request->frame * clip->frame_time_s;
         rc = 0;
@@ -680,7 +684,8 @@ static int solve(const bvh_clip *clip, ik_clip_cache *cache, const ik_request *r
     double elapsed = 0.0;
     if (rc == 0) {
         double t0 = now_us();
-        rc = ik_plan_solve(plan, clip, in_r, in_t, out_r, out_t, &result, target_world, err);
+        rc = ik_plan_solve(plan, clip, start_r, start_t, out_r, out_t, &result, target_world,
+                           err);
         elapsed = now_us() - t0;
     }
     if (rc == 0 && summary_out)
@@ -690,12 +695,12 @@ static int solve(const bvh_clip *clip, ik_clip_cache *cache, const ik_request *r
         return rc;
     }
     if (from_texts) /* the starting pose's FK is kept with its texts */
-        fk_pose_from(clip, out_r, out_t, in_r, in_t, texts->texts->values,
+        fk_pose_from(clip, out_r, out_t, start_r, start_t, texts->texts->values,
                      texts->texts->values + joints * 3, pos, ori);
     else
         fk_pose(clip, out_r, out_t, pos, ori);
     if (from_texts)
-        bvh_pose_to_channels_from(clip, out_r, out_t, in_r, in_t,
+        bvh_pose_to_channels_from(clip, out_r, out_t, start_r, start_t,
                                   texts->texts->values + joints * 11 + 3, row);
     else
         bvh_pose_to_channels(clip, out_r, out_t, row);
