@@ -2,6 +2,7 @@
 #include <stdio.h>
 #include <string.h>
 
+#include "api/json_alloc.h"
 #include "api/version.h"
 #include "cli/cli.h"
 
@@ -45,6 +46,7 @@ static void print_help(FILE *out)
 
 int main(int argc, char **argv)
 {
+    json_alloc_install(); /* before any other jansson call */
     if (argc < 2) {
         print_help(stderr);
         return CLI_EXIT_USAGE;
