@@ -210,6 +210,11 @@ static void vectors_from(jsonw *w, const double *values, int count, int width,
 {
     jsonw_array_begin(w);
     size_t wide = (size_t)width;
+    /* the text of the last vector written number by number: a vector of
+     * the same bits right after it (an end site's orientation is its
+     * parent's) is a copy of it */
+    int last = -1;
+    size_t last_from = 0, last_length = 0;
     for (int j = 0; j < count;) {
         int k = j;
         while (pose && k < count &&
@@ -223,7 +228,17 @@ static void vectors_from(jsonw *w, const double *values, int count, int width,
             jsonw_raw(w, pose->vector_text + from, to - from);
             j = k;
         } else {
-            reals_from(w, values + wide * (size_t)j, wide, pose, first + wide * (size_t)j);
+            const double *v = values + wide * (size_t)j;
+            if (!(last == j - 1 && same_vector(v, v - wide, wide) &&
+                  jsonw_repeat(w, last_from, last_length))) {
+                size_t before = w->length + (j > 0); /* after the comma */
+                reals_from(w, v, wide, pose, first + wide * (size_t)j);
+                last = j;
+                last_from = before;
+                last_length = w->length - before;
+            } else {
+                last = j;
+            }
             j++;
         }
     }

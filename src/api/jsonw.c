@@ -354,6 +354,21 @@ void jsonw_raw(jsonw *w, const char *text, size_t length)
     put(w, text, length);
 }
 
+bool jsonw_repeat(jsonw *w, size_t from, size_t length)
+{
+    if (w->failed || from > w->length || length > w->length - from ||
+        from + length > w->capacity)
+        return false;
+    value_start(w);
+    /* growing: the room first, so the source does not move under put */
+    if (w->growing && room(w, length) == NULL) {
+        w->length += length;
+        return true;
+    }
+    put(w, w->buf + from, length);
+    return true;
+}
+
 size_t jsonw_finish(jsonw *w)
 {
     return w->failed || w->depth != 0 || w->after_key ? 0 : w->length;

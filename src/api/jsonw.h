@@ -72,6 +72,12 @@ void jsonw_reals_known(jsonw *w, const double *values, size_t count, const doubl
 /* An already encoded JSON value of `length` bytes, written as one value. */
 void jsonw_raw(jsonw *w, const char *text, size_t length);
 
+/* Writes again, as one value, `length` bytes of this writer's own text
+ * from offset `from` (a value it wrote earlier: offsets are w->length
+ * before and after). Returns false and writes nothing when those bytes
+ * are not all in the buffer (fixed mode past capacity, or failed). */
+bool jsonw_repeat(jsonw *w, size_t from, size_t length);
+
 /* The length of the whole text, or 0 when the writer failed or a container
  * is still open. Fixed mode: the text is usable only when the result is
  * <= capacity. */

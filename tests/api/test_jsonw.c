@@ -132,6 +132,57 @@ static void test_keys_and_strings_fixed_buffer(void **state)
     json_decref(object);
 }
 
+/* jsonw_repeat: an earlier value written again, at every fixed capacity
+ * (refused when that value is not all in the buffer; the caller writes
+ * it anew) and growing from a small buffer (the copy survives the
+ * buffer's move). */
+static void write_repeated(jsonw *w)
+{
+    static const double v[3] = {1.5, -2.25, 1e-7};
+    jsonw_array_begin(w);
+    jsonw_int(w, 7);
+    size_t from = w->length + 1; /* after the comma */
+    jsonw_reals(w, v, 3);
+    size_t length = w->length - from;
+    for (int i = 0; i < 40; i++)
+        if (!jsonw_repeat(w, from, length))
+            jsonw_reals(w, v, 3);
+    jsonw_array_end(w);
+}
+
+static void test_repeat(void **state)
+{
+    (void)state;
+    json_t *expected = json_array();
+    json_array_append_new(expected, json_integer(7));
+    for (int i = 0; i < 41; i++)
+        json_array_append_new(expected, json_pack("[f,f,f]", 1.5, -2.25, 1e-7));
+    char *text = dump(expected, 12);
+    size_t length = strlen(text);
+    char *buf = malloc(length + 16);
+    for (size_t capacity = 0; capacity <= length; capacity++) {
+        memset(buf, 0xA5, length + 16);
+        jsonw w;
+        jsonw_init(&w, capacity ? buf : NULL, capacity, 12);
+        write_repeated(&w);
+        assert_int_equal(jsonw_finish(&w), length);
+        for (size_t i = capacity; i < length + 16; i++)
+            assert_int_equal((unsigned char)buf[i], 0xA5);
+        if (capacity == length)
+            assert_memory_equal(buf, text, length);
+    }
+    jsonw w;
+    jsonw_init_growing(&w, 8, 12);
+    write_repeated(&w);
+    assert_same_as_jansson(&w, expected, 12);
+    jsonw_init_growing(&w, 8, 12);
+    assert_false(jsonw_repeat(&w, 0, 1)); /* nothing written yet */
+    jsonw_discard(&w);
+    free(buf);
+    free(text);
+    json_decref(expected);
+}
+
 static void test_invalid_utf8_and_non_finite(void **state)
 {
     (void)state;
@@ -288,6 +339,7 @@ int main(void)
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_strings_escaped_as_jansson),
         cmocka_unit_test(test_keys_and_strings_fixed_buffer),
+        cmocka_unit_test(test_repeat),
         cmocka_unit_test(test_invalid_utf8_and_non_finite),
         cmocka_unit_test(test_values_and_nesting),
         cmocka_unit_test(test_misuse_fails),
