@@ -217,6 +217,9 @@ static void vectors_from(jsonw *w, const double *values, int count, int width,
     size_t last_from = 0, last_length = 0;
     for (int j = 0; j < count;) {
         int k = j;
+        if (pose && memcmp(values + wide * (size_t)j, pose->values + first + wide * (size_t)j,
+                           wide * (size_t)(count - j) * sizeof *values) == 0)
+            k = count; /* all the rest are the pose's (a solve moves one chain) */
         while (pose && k < count &&
                same_vector(values + wide * (size_t)k, pose->values + first + wide * (size_t)k,
                            wide))
