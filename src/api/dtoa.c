@@ -342,7 +342,16 @@ size_t dtoa_g(double x, int precision, char *buf)
     return format(x, clamp_precision(precision), 0, buf);
 }
 
+/* format at POST /ik's precision with the precision a constant: the
+ * compiler folds its branches and table reads (flatten inlines format). */
+__attribute__((flatten)) static size_t format_json12(double x, char *buf)
+{
+    return format(x, 12, 1, buf);
+}
+
 size_t dtoa_json(double x, int precision, char *buf)
 {
+    if (precision == 12)
+        return format_json12(x, buf);
     return format(x, precision == 0 ? 17 : clamp_precision(precision), 1, buf);
 }

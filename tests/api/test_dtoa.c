@@ -225,6 +225,37 @@ static void test_json_spelling(void **state)
     assert_string_equal(text, "1e20");
 }
 
+/* Precision 12 (POST /ik's, a specialised copy of the formatter) against
+ * jansson: random bit patterns, values of a pose's ranges, and exact ties
+ * of 13 digits (ending in 5: to even). */
+static void test_json_precision_12(void **state)
+{
+    (void)state;
+    const double values[] = {0.0, -0.0, 1.0, 100.0, 1e20, 1e-5, -2.5e-300, 123456789.0, 0.1,
+                             5e-324, DBL_MAX, 1e12, 1e11, 999999999999.5, 0.00012345678901234,
+                             92.8, -8.97807645234, 1.2809491336e-14};
+    for (size_t i = 0; i < sizeof values / sizeof values[0]; i++) {
+        const double near[3] = {values[i], nextafter(values[i], INFINITY),
+                                nextafter(values[i], -INFINITY)};
+        for (int k = 0; k < 3; k++)
+            if (isfinite(near[k])) /* jansson refuses infinities */
+                check_json(near[k], 12);
+    }
+    long count = 100000 * scale();
+    for (long i = 0; i < count; i++) {
+        double x = from_bits(next_random());
+        if (isfinite(x))
+            check_json(x, 12);
+        double unit = (double)(next_random() >> 11) / 9007199254740992.0; /* [0, 1) */
+        check_json(2 * unit - 1, 12);           /* a quaternion's component */
+        check_json((unit - 0.5) * 400, 12);     /* a position or an angle */
+        /* 13 digits ending in 5, exact, times a power of ten: a true tie */
+        uint64_t tie = (next_random() % 900000000000ULL + 100000000000ULL) * 10 + 5;
+        check_json((double)tie, 12);
+        check_json((double)tie / 1e3, 12);      /* near-ties (1e3 is inexact for them) */
+    }
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -234,6 +265,7 @@ int main(void)
         cmocka_unit_test(test_random_decimals),
         cmocka_unit_test(test_ties),
         cmocka_unit_test(test_json_spelling),
+        cmocka_unit_test(test_json_precision_12),
     };
     int failed = cmocka_run_group_tests(tests, NULL, NULL);
     printf("dtoa: %lu values compared with printf (BVHD_DTOA_SCALE=%ld)\n", compared, scale());
