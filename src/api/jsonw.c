@@ -259,7 +259,7 @@ void jsonw_string(jsonw *w, const char *text)
 
 /* ---- numbers and the rest ----------------------------------------------- */
 
-static void put_real(jsonw *w, double value)
+static inline void put_real(jsonw *w, double value)
 {
     char *p = room(w, DTOA_BUFFER_SIZE);
     if (p) {
