@@ -232,7 +232,7 @@ static void vectors_from(jsonw *w, const double *values, int count, int width,
             j = k;
         } else {
             const double *v = values + wide * (size_t)j;
-            if (!(last == j - 1 && same_vector(v, v - wide, wide) &&
+            if (!(j > 0 && last == j - 1 && same_vector(v, v - wide, wide) &&
                   jsonw_repeat(w, last_from, last_length))) {
                 size_t before = w->length + (j > 0); /* after the comma */
                 reals_from(w, v, wide, pose, first + wide * (size_t)j);

@@ -334,6 +334,52 @@ static void test_ik_result_same_as_jansson(void **state)
     bvh_clip_free(clip);
 }
 
+/* Each array of vectors of a result whose first vector has the same bits
+ * as the doubles just before it in memory (a root at the origin after a
+ * zero root translation): the first vector is written, not taken for a
+ * repeat of a vector before the array (regression: "positions":[,[...). */
+static void test_ik_result_first_vector_after_equal_memory(void **state)
+{
+    (void)state;
+    bvh_clip *clip = support_clip(support_reach_bvh);
+    size_t joints = (size_t)clip->joint_count;
+    ik_request request = {.source = IK_POSE_FRAME, .frame = 1};
+    strcpy(request.goal.start, "Chest");
+    strcpy(request.goal.end, "Hand_end");
+    request.goal.target[0] = 8;
+    request.goal.target[1] = 16;
+    request.goal.target[2] = 3;
+    ik_solution solution;
+    bvhd_error err = {0};
+    assert_int_equal(ik_run_solve(clip, &request, &solution, &err), 0);
+    /* each vector array moved behind a copy of its own first vector */
+    double *positions = malloc((joints + 1) * 3 * sizeof *positions);
+    double *orientations = malloc((joints + 1) * 4 * sizeof *orientations);
+    double *rotations = malloc((joints + 1) * 4 * sizeof *rotations);
+    memcpy(positions + 3, solution.positions, joints * 3 * sizeof *positions);
+    memcpy(positions, solution.positions, 3 * sizeof *positions);
+    memcpy(orientations + 4, solution.orientations, joints * 4 * sizeof *orientations);
+    memcpy(orientations, solution.orientations, 4 * sizeof *orientations);
+    memcpy(rotations + 4, solution.rotations, joints * 4 * sizeof *rotations);
+    memcpy(rotations, solution.rotations, 4 * sizeof *rotations);
+    ik_solution moved = solution;
+    moved.positions = positions + 3;
+    moved.orientations = orientations + 4;
+    moved.rotations = rotations + 4;
+    json_t *expected = api_ik_result_new(&moved);
+    assert_non_null(expected);
+    jsonw w;
+    jsonw_init_growing(&w, 64, 12);
+    api_ik_result_write(&w, &moved, NULL);
+    assert_same_as_jansson(&w, expected, 12);
+    json_decref(expected);
+    free(positions);
+    free(orientations);
+    free(rotations);
+    ik_solution_fini(&solution);
+    bvh_clip_free(clip);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -345,6 +391,7 @@ int main(void)
         cmocka_unit_test(test_misuse_fails),
         cmocka_unit_test(test_frame_fixed_buffer),
         cmocka_unit_test(test_ik_result_same_as_jansson),
+        cmocka_unit_test(test_ik_result_first_vector_after_equal_memory),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
