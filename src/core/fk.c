@@ -68,13 +68,20 @@ void fk_pose_from(const bvh_clip *clip, const double *local_rotations,
      * base's; fk_joint reads only the local pose and the parent's result */
     bool computed[FK_FROM_MAX_JOINTS];
     const bvh_joint *joints = clip->joints;
-    for (int j = 0; j < clip->joint_count; j++) {
+    int n = clip->joint_count;
+    bool rest_same = false; /* every local pose from here on is the base's */
+    for (int j = 0; j < n; j++) {
         const double *r = local_rotations + 4 * j;
         const double *l = local_translations + 3 * j;
         int parent = joints[j].parent;
+        /* after a computed joint (the end of a chain's run, usually) one
+         * memcmp of the rest may spare the joint-by-joint compares */
+        if (!rest_same && j > 0 && computed[j - 1])
+            rest_same = memcmp(r, base_rotations + 4 * j, (size_t)(n - j) * 4 * sizeof *r) == 0 &&
+                        memcmp(l, base_translations + 3 * j, (size_t)(n - j) * 3 * sizeof *l) == 0;
         bool compute = (parent >= 0 && computed[parent]) ||
-                       !same_doubles(r, base_rotations + 4 * j, 4) ||
-                       !same_doubles(l, base_translations + 3 * j, 3);
+                       (!rest_same && (!same_doubles(r, base_rotations + 4 * j, 4) ||
+                                       !same_doubles(l, base_translations + 3 * j, 3)));
         computed[j] = compute;
         if (compute) {
             fk_joint(parent, j, r, l, positions, orientations);
