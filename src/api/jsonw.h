@@ -49,6 +49,11 @@ void jsonw_array_begin(jsonw *w);
 void jsonw_array_end(jsonw *w);
 /* An object key (NUL-terminated); the next call writes its value. */
 void jsonw_key(jsonw *w, const char *key);
+/* A key given as its whole text, quotes and colon included ("\"name\":",
+ * `length` bytes), for keys known to need no escaping: jsonw_key without
+ * the scan. JSONW_KEY(w, "name") passes a literal's. */
+void jsonw_key_quoted(jsonw *w, const char *quoted, size_t length);
+#define JSONW_KEY(w, name) jsonw_key_quoted((w), "\"" name "\":", sizeof("\"" name "\":") - 1)
 void jsonw_string(jsonw *w, const char *text);
 void jsonw_real(jsonw *w, double value);
 void jsonw_int(jsonw *w, long long value);
@@ -66,6 +71,12 @@ void jsonw_reals_known(jsonw *w, const double *values, size_t count, const doubl
 
 /* An already encoded JSON value of `length` bytes, written as one value. */
 void jsonw_raw(jsonw *w, const char *text, size_t length);
+
+/* Writes again, as one value, `length` bytes of this writer's own text
+ * from offset `from` (a value it wrote earlier: offsets are w->length
+ * before and after). Returns false and writes nothing when those bytes
+ * are not all in the buffer (fixed mode past capacity, or failed). */
+bool jsonw_repeat(jsonw *w, size_t from, size_t length);
 
 /* The length of the whole text, or 0 when the writer failed or a container
  * is still open. Fixed mode: the text is usable only when the result is

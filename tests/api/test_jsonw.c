@@ -81,6 +81,108 @@ static void test_strings_escaped_as_jansson(void **state)
     json_decref(expected);
 }
 
+/* Keys (jsonw_key and JSONW_KEY) and strings with and without escapes at
+ * every capacity up to the text's length: the length needed, nothing past
+ * capacity, and at full capacity jansson's bytes. */
+static void write_keys_and_strings(jsonw *w)
+{
+    jsonw_object_begin(w);
+    JSONW_KEY(w, "solver");
+    jsonw_string(w, "ccd");
+    jsonw_key(w, "chain");
+    jsonw_array_begin(w);
+    jsonw_string(w, "LeftUpLeg");
+    jsonw_string(w, "tab\there \"quoted\" \x7f caf\xc3\xa9");
+    jsonw_string(w, "");
+    jsonw_array_end(w);
+    JSONW_KEY(w, "limits");
+    jsonw_string(w, "human");
+    jsonw_key(w, "k\n");
+    jsonw_null(w);
+    jsonw_object_end(w);
+}
+
+static void test_keys_and_strings_fixed_buffer(void **state)
+{
+    (void)state;
+    json_t *object = json_pack("{s:s, s:[s,s,s], s:s, s:n}", "solver", "ccd", "chain",
+                               "LeftUpLeg", "tab\there \"quoted\" \x7f caf\xc3\xa9", "",
+                               "limits", "human", "k\n");
+    assert_non_null(object);
+    char *expected = dump(object, 7);
+    size_t length = strlen(expected);
+    char *buf = malloc(length + 16);
+    for (size_t capacity = 0; capacity <= length; capacity++) {
+        memset(buf, 0xA5, length + 16);
+        jsonw w;
+        jsonw_init(&w, capacity ? buf : NULL, capacity, 7);
+        write_keys_and_strings(&w);
+        assert_int_equal(jsonw_finish(&w), length);
+        for (size_t i = capacity; i < length + 16; i++)
+            assert_int_equal((unsigned char)buf[i], 0xA5);
+        if (capacity == length)
+            assert_memory_equal(buf, expected, length);
+    }
+    jsonw w;
+    jsonw_init_growing(&w, 1, 7);
+    write_keys_and_strings(&w);
+    assert_same_as_jansson(&w, object, 7);
+    free(buf);
+    free(expected);
+    json_decref(object);
+}
+
+/* jsonw_repeat: an earlier value written again, at every fixed capacity
+ * (refused when that value is not all in the buffer; the caller writes
+ * it anew) and growing from a small buffer (the copy survives the
+ * buffer's move). */
+static void write_repeated(jsonw *w)
+{
+    static const double v[3] = {1.5, -2.25, 1e-7};
+    jsonw_array_begin(w);
+    jsonw_int(w, 7);
+    size_t from = w->length + 1; /* after the comma */
+    jsonw_reals(w, v, 3);
+    size_t length = w->length - from;
+    for (int i = 0; i < 40; i++)
+        if (!jsonw_repeat(w, from, length))
+            jsonw_reals(w, v, 3);
+    jsonw_array_end(w);
+}
+
+static void test_repeat(void **state)
+{
+    (void)state;
+    json_t *expected = json_array();
+    json_array_append_new(expected, json_integer(7));
+    for (int i = 0; i < 41; i++)
+        json_array_append_new(expected, json_pack("[f,f,f]", 1.5, -2.25, 1e-7));
+    char *text = dump(expected, 12);
+    size_t length = strlen(text);
+    char *buf = malloc(length + 16);
+    for (size_t capacity = 0; capacity <= length; capacity++) {
+        memset(buf, 0xA5, length + 16);
+        jsonw w;
+        jsonw_init(&w, capacity ? buf : NULL, capacity, 12);
+        write_repeated(&w);
+        assert_int_equal(jsonw_finish(&w), length);
+        for (size_t i = capacity; i < length + 16; i++)
+            assert_int_equal((unsigned char)buf[i], 0xA5);
+        if (capacity == length)
+            assert_memory_equal(buf, text, length);
+    }
+    jsonw w;
+    jsonw_init_growing(&w, 8, 12);
+    write_repeated(&w);
+    assert_same_as_jansson(&w, expected, 12);
+    jsonw_init_growing(&w, 8, 12);
+    assert_false(jsonw_repeat(&w, 0, 1)); /* nothing written yet */
+    jsonw_discard(&w);
+    free(buf);
+    free(text);
+    json_decref(expected);
+}
+
 static void test_invalid_utf8_and_non_finite(void **state)
 {
     (void)state;
@@ -232,15 +334,64 @@ static void test_ik_result_same_as_jansson(void **state)
     bvh_clip_free(clip);
 }
 
+/* Each array of vectors of a result whose first vector has the same bits
+ * as the doubles just before it in memory (a root at the origin after a
+ * zero root translation): the first vector is written, not taken for a
+ * repeat of a vector before the array (regression: "positions":[,[...). */
+static void test_ik_result_first_vector_after_equal_memory(void **state)
+{
+    (void)state;
+    bvh_clip *clip = support_clip(support_reach_bvh);
+    size_t joints = (size_t)clip->joint_count;
+    ik_request request = {.source = IK_POSE_FRAME, .frame = 1};
+    strcpy(request.goal.start, "Chest");
+    strcpy(request.goal.end, "Hand_end");
+    request.goal.target[0] = 8;
+    request.goal.target[1] = 16;
+    request.goal.target[2] = 3;
+    ik_solution solution;
+    bvhd_error err = {0};
+    assert_int_equal(ik_run_solve(clip, &request, &solution, &err), 0);
+    /* each vector array moved behind a copy of its own first vector */
+    double *positions = malloc((joints + 1) * 3 * sizeof *positions);
+    double *orientations = malloc((joints + 1) * 4 * sizeof *orientations);
+    double *rotations = malloc((joints + 1) * 4 * sizeof *rotations);
+    memcpy(positions + 3, solution.positions, joints * 3 * sizeof *positions);
+    memcpy(positions, solution.positions, 3 * sizeof *positions);
+    memcpy(orientations + 4, solution.orientations, joints * 4 * sizeof *orientations);
+    memcpy(orientations, solution.orientations, 4 * sizeof *orientations);
+    memcpy(rotations + 4, solution.rotations, joints * 4 * sizeof *rotations);
+    memcpy(rotations, solution.rotations, 4 * sizeof *rotations);
+    ik_solution moved = solution;
+    moved.positions = positions + 3;
+    moved.orientations = orientations + 4;
+    moved.rotations = rotations + 4;
+    json_t *expected = api_ik_result_new(&moved);
+    assert_non_null(expected);
+    jsonw w;
+    jsonw_init_growing(&w, 64, 12);
+    api_ik_result_write(&w, &moved, NULL);
+    assert_same_as_jansson(&w, expected, 12);
+    json_decref(expected);
+    free(positions);
+    free(orientations);
+    free(rotations);
+    ik_solution_fini(&solution);
+    bvh_clip_free(clip);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_strings_escaped_as_jansson),
+        cmocka_unit_test(test_keys_and_strings_fixed_buffer),
+        cmocka_unit_test(test_repeat),
         cmocka_unit_test(test_invalid_utf8_and_non_finite),
         cmocka_unit_test(test_values_and_nesting),
         cmocka_unit_test(test_misuse_fails),
         cmocka_unit_test(test_frame_fixed_buffer),
         cmocka_unit_test(test_ik_result_same_as_jansson),
+        cmocka_unit_test(test_ik_result_first_vector_after_equal_memory),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
