@@ -2,7 +2,6 @@
 #include <stdio.h>
 #include <string.h>
 
-#include "api/json_alloc.h"
 #include "api/version.h"
 #include "cli/cli.h"
 
@@ -46,7 +45,6 @@ static void print_help(FILE *out)
 
 int main(int argc, char **argv)
 {
-    json_alloc_install(); /* before any other jansson call */
     if (argc < 2) {
         print_help(stderr);
         return CLI_EXIT_USAGE;
