@@ -10,6 +10,7 @@
 #include "core/fk.h"
 #include "core/humanoid.h"
 #include "core/rig.h"
+#include "core/quat.h"
 #include "core/sample.h"
 
 json_t *api_vectors_new(const double *values, int count, int width)
@@ -177,28 +178,14 @@ static void reals_from(jsonw *w, const double *values, size_t count, const api_p
                       pose->ends + first, start);
 }
 
-/* Whether the `count` doubles are the same bits (no early exit: the
- * counts are 3 and 4). */
-static inline bool same_bits(const double *a, const double *b, size_t count)
-{
-    uint64_t differ = 0;
-    for (size_t i = 0; i < count; i++) {
-        uint64_t x, y;
-        memcpy(&x, &a[i], sizeof x);
-        memcpy(&y, &b[i], sizeof y);
-        differ |= x ^ y;
-    }
-    return differ == 0;
-}
-
-/* same_bits of one vector, unrolled for POST /ik's widths (3 and 4). */
+/* doubles_same_bits of one vector, unrolled for POST /ik's widths (3 and 4). */
 static inline bool same_vector(const double *a, const double *b, size_t width)
 {
     if (width == 3)
-        return same_bits(a, b, 3);
+        return doubles_same_bits(a, b, 3);
     if (width == 4)
-        return same_bits(a, b, 4);
-    return same_bits(a, b, width);
+        return doubles_same_bits(a, b, 4);
+    return doubles_same_bits(a, b, width);
 }
 
 /* `count` width-vectors [[...],...] whose values start at index `first` of

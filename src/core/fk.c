@@ -39,20 +39,6 @@ void fk_pose(const bvh_clip *clip, const double *local_rotations,
     }
 }
 
-/* Whether the `count` doubles are the same bits (no early exit: the
- * counts are 3 and 4). */
-static inline bool same_doubles(const double *a, const double *b, int count)
-{
-    uint64_t differ = 0;
-    for (int i = 0; i < count; i++) {
-        uint64_t x, y;
-        memcpy(&x, &a[i], sizeof x);
-        memcpy(&y, &b[i], sizeof y);
-        differ |= x ^ y;
-    }
-    return differ == 0;
-}
-
 enum { FK_FROM_MAX_JOINTS = 512 };
 
 void fk_pose_from(const bvh_clip *clip, const double *local_rotations,
@@ -80,8 +66,8 @@ void fk_pose_from(const bvh_clip *clip, const double *local_rotations,
             rest_same = memcmp(r, base_rotations + 4 * j, (size_t)(n - j) * 4 * sizeof *r) == 0 &&
                         memcmp(l, base_translations + 3 * j, (size_t)(n - j) * 3 * sizeof *l) == 0;
         bool compute = (parent >= 0 && computed[parent]) ||
-                       (!rest_same && (!same_doubles(r, base_rotations + 4 * j, 4) ||
-                                       !same_doubles(l, base_translations + 3 * j, 3)));
+                       (!rest_same && (!doubles_same_bits(r, base_rotations + 4 * j, 4) ||
+                                       !doubles_same_bits(l, base_translations + 3 * j, 3)));
         computed[j] = compute;
         if (compute) {
             fk_joint(parent, j, r, l, positions, orientations);

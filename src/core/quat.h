@@ -16,12 +16,30 @@
 #define BVHD_CORE_QUAT_H
 
 #include <math.h>
+#include <stdbool.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <string.h>
 
 #define BVHD_PI 3.14159265358979323846
 #define BVHD_DEG_TO_RAD (BVHD_PI / 180.0)
 #define BVHD_RAD_TO_DEG (180.0 / BVHD_PI)
 
 /* ---- vectors ---------------------------------------------------------- */
+
+/* Whether the `count` doubles at a and b are the same bits (no early exit:
+ * callers compare vectors of 3 or 4). */
+static inline bool doubles_same_bits(const double *a, const double *b, size_t count)
+{
+    uint64_t differ = 0;
+    for (size_t i = 0; i < count; i++) {
+        uint64_t x, y;
+        memcpy(&x, &a[i], sizeof x);
+        memcpy(&y, &b[i], sizeof y);
+        differ |= x ^ y;
+    }
+    return differ == 0;
+}
 
 static inline void vec3_set(double dst[3], double x, double y, double z)
 {

@@ -84,8 +84,34 @@ static void test_strings_escaped_as_jansson(void **state)
 /* Keys (jsonw_key and JSONW_KEY) and strings with and without escapes at
  * every capacity up to the text's length: the length needed, nothing past
  * capacity, and at full capacity jansson's bytes. */
-static void write_keys_and_strings(jsonw *w)
+/* Write with `write` into a fixed buffer of every capacity from 0 to the
+ * length of `expected`: the length reported is always the whole text's,
+ * nothing at or past the capacity is touched, and at full capacity the
+ * bytes are `expected`. */
+typedef void (*jsonw_writer)(jsonw *w, void *cls);
+static void check_every_capacity(jsonw_writer write, void *cls, const char *expected,
+                                 int precision)
 {
+    size_t length = strlen(expected);
+    char *buf = malloc(length + 16);
+    assert_non_null(buf);
+    for (size_t capacity = 0; capacity <= length; capacity++) {
+        memset(buf, 0xA5, length + 16);
+        jsonw w;
+        jsonw_init(&w, capacity ? buf : NULL, capacity, precision);
+        write(&w, cls);
+        assert_int_equal(jsonw_finish(&w), length);
+        for (size_t i = capacity; i < length + 16; i++)
+            assert_int_equal((unsigned char)buf[i], 0xA5);
+        if (capacity == length)
+            assert_memory_equal(buf, expected, length);
+    }
+    free(buf);
+}
+
+static void write_keys_and_strings(jsonw *w, void *cls)
+{
+    (void)cls;
     jsonw_object_begin(w);
     JSONW_KEY(w, "solver");
     jsonw_string(w, "ccd");
@@ -110,24 +136,11 @@ static void test_keys_and_strings_fixed_buffer(void **state)
                                "limits", "human", "k\n");
     assert_non_null(object);
     char *expected = dump(object, 7);
-    size_t length = strlen(expected);
-    char *buf = malloc(length + 16);
-    for (size_t capacity = 0; capacity <= length; capacity++) {
-        memset(buf, 0xA5, length + 16);
-        jsonw w;
-        jsonw_init(&w, capacity ? buf : NULL, capacity, 7);
-        write_keys_and_strings(&w);
-        assert_int_equal(jsonw_finish(&w), length);
-        for (size_t i = capacity; i < length + 16; i++)
-            assert_int_equal((unsigned char)buf[i], 0xA5);
-        if (capacity == length)
-            assert_memory_equal(buf, expected, length);
-    }
+    check_every_capacity(write_keys_and_strings, NULL, expected, 7);
     jsonw w;
     jsonw_init_growing(&w, 1, 7);
-    write_keys_and_strings(&w);
+    write_keys_and_strings(&w, NULL);
     assert_same_as_jansson(&w, object, 7);
-    free(buf);
     free(expected);
     json_decref(object);
 }
@@ -136,8 +149,9 @@ static void test_keys_and_strings_fixed_buffer(void **state)
  * (refused when that value is not all in the buffer; the caller writes
  * it anew) and growing from a small buffer (the copy survives the
  * buffer's move). */
-static void write_repeated(jsonw *w)
+static void write_repeated(jsonw *w, void *cls)
 {
+    (void)cls;
     static const double v[3] = {1.5, -2.25, 1e-7};
     jsonw_array_begin(w);
     jsonw_int(w, 7);
@@ -158,27 +172,14 @@ static void test_repeat(void **state)
     for (int i = 0; i < 41; i++)
         json_array_append_new(expected, json_pack("[f,f,f]", 1.5, -2.25, 1e-7));
     char *text = dump(expected, 12);
-    size_t length = strlen(text);
-    char *buf = malloc(length + 16);
-    for (size_t capacity = 0; capacity <= length; capacity++) {
-        memset(buf, 0xA5, length + 16);
-        jsonw w;
-        jsonw_init(&w, capacity ? buf : NULL, capacity, 12);
-        write_repeated(&w);
-        assert_int_equal(jsonw_finish(&w), length);
-        for (size_t i = capacity; i < length + 16; i++)
-            assert_int_equal((unsigned char)buf[i], 0xA5);
-        if (capacity == length)
-            assert_memory_equal(buf, text, length);
-    }
+    check_every_capacity(write_repeated, NULL, text, 12);
     jsonw w;
     jsonw_init_growing(&w, 8, 12);
-    write_repeated(&w);
+    write_repeated(&w, NULL);
     assert_same_as_jansson(&w, expected, 12);
     jsonw_init_growing(&w, 8, 12);
     assert_false(jsonw_repeat(&w, 0, 1)); /* nothing written yet */
     jsonw_discard(&w);
-    free(buf);
     free(text);
     json_decref(expected);
 }
@@ -274,6 +275,19 @@ static void test_misuse_fails(void **state)
 /* The FRAME of a clip's frame at every capacity up to the text's length:
  * the length needed comes back, nothing past capacity is touched, and the
  * complete text is jansson's. */
+struct frame_args {
+    const bvh_clip *clip;
+    const double *pose;
+};
+
+/* FRAME 2 of args' clip at 0.5 s from its pose */
+static void frame_2(jsonw *w, void *cls)
+{
+    const struct frame_args *a = cls;
+    size_t joints = (size_t)a->clip->joint_count;
+    api_frame_write(w, a->clip, 2, 0.5, a->pose, a->pose + joints * 3);
+}
+
 static void test_frame_fixed_buffer(void **state)
 {
     (void)state;
@@ -283,20 +297,8 @@ static void test_frame_fixed_buffer(void **state)
     fk_frame(clip, 2, pose, pose + joints * 3);
     json_t *object = api_frame_new(clip, 2, 0.5, pose, pose + joints * 3);
     char *expected = dump(object, 7);
-    size_t length = strlen(expected);
-    char *buf = malloc(length + 16);
-    for (size_t capacity = 0; capacity <= length; capacity++) {
-        memset(buf, 0xA5, length + 16);
-        jsonw w;
-        jsonw_init(&w, capacity ? buf : NULL, capacity, 7);
-        api_frame_write(&w, clip, 2, 0.5, pose, pose + joints * 3);
-        assert_int_equal(jsonw_finish(&w), length);
-        for (size_t i = capacity; i < length + 16; i++)
-            assert_int_equal((unsigned char)buf[i], 0xA5);
-        if (capacity == length)
-            assert_memory_equal(buf, expected, length);
-    }
-    free(buf);
+    struct frame_args args = {clip, pose};
+    check_every_capacity(frame_2, &args, expected, 7);
     free(expected);
     json_decref(object);
     free(pose);
