@@ -8,39 +8,21 @@
 // addresses (the daemon caps connections per address). Every socket made
 // here is remembered; closeEverything() (call it from `after`) destroys them.
 import assert from 'node:assert/strict';
-import { copyFileSync, mkdirSync, rmSync, writeFileSync } from 'node:fs';
+import { rmSync } from 'node:fs';
 import net from 'node:net';
-import path from 'node:path';
 import { setTimeout as sleep } from 'node:timers/promises';
 import { Worker } from 'node:worker_threads';
-import { projectRoot, tempDir } from './helpers.mjs';
-import { fetchWithTimeout, startServer, stopAll } from './server.mjs';
-import { closeAllClients, isFrame, StreamClient as SharedStreamClient } from './stream_client.mjs';
+import { fetchWithTimeout, stopAll } from './server.mjs';
+import { closeAllClients, isFrame, startStreamDaemon, StreamClient as SharedStreamClient } from './stream_client.mjs';
 
 const sockets = new Set();
 const pools = new Set(); // idle-pool workers
 const tempDirs = [];
 
-// Start `bvhd serve` over a clips directory holding walk.bvh (30 fps, 120
-// frames) plus `extraClips` ({id: text}), with `config` over {access_log:
-// false}. Returns the startServer() handle plus wsPort.
-export async function startDaemon({ config = {}, extraClips = {} } = {}) {
-  const dir = tempDir('bvhd-hostile-');
-  tempDirs.push(dir);
-  const clipsDir = path.join(dir, 'clips');
-  mkdirSync(clipsDir);
-  copyFileSync(path.join(projectRoot, 'clips', 'walk.bvh'), path.join(clipsDir, 'walk.bvh'));
-  for (const [id, text] of Object.entries(extraClips)) writeFileSync(path.join(clipsDir, `${id}.bvh`), text);
-  const configPath = path.join(dir, 'bvhd.json');
-  writeFileSync(configPath, JSON.stringify({ access_log: false, ...config }));
-  const server = await startServer({
-    args: ['--config', configPath, '--clips', clipsDir, '--port', '0', '--ws-port', '0',
-      '--web', path.join(projectRoot, 'web')],
-    cwd: dir,
-  });
-  const m = server.log().match(/bvhd: streaming on ws:\/\/127\.0\.0\.1:(\d+)\/stream/);
-  assert.ok(m, `no "streaming on" line in:\n${server.log()}`);
-  return { ...server, wsPort: Number(m[1]) };
+// stream_client.mjs's startStreamDaemon; its directory is removed by
+// closeEverything().
+export function startDaemon({ config = {}, extraClips = {} } = {}) {
+  return startStreamDaemon({ prefix: 'bvhd-hostile-', tempDirs, config, extraClips });
 }
 
 // Destroy every socket and client made here, kill the daemons, remove the

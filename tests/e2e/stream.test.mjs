@@ -10,13 +10,13 @@
 // `after` hooks, so a failure never leaves one behind.
 import { after, before, describe, test } from 'node:test';
 import assert from 'node:assert/strict';
-import { copyFileSync, mkdirSync, readFileSync, rmSync, writeFileSync } from 'node:fs';
+import { readFileSync, rmSync } from 'node:fs';
 import path from 'node:path';
 import { setTimeout as sleep } from 'node:timers/promises';
 import WebSocket from 'ws';
-import { projectRoot, tempDir, tinyBvh } from './helpers.mjs';
-import { fetchWithTimeout, startServer, stopAll } from './server.mjs';
-import { closeAllClients, isControl, isError, isFrame, StreamClient } from './stream_client.mjs';
+import { projectRoot, tinyBvh } from './helpers.mjs';
+import { fetchWithTimeout, stopAll } from './server.mjs';
+import { closeAllClients, isControl, isError, isFrame, startStreamDaemon, StreamClient } from './stream_client.mjs';
 
 const TOKEN = 'e2e-stream-token-0123456789';
 const WALK = { id: 'walk', fps: 30, frames: 120, joints: 27, duration: 4 };
@@ -54,34 +54,16 @@ const tinyText = tinyBvh([
 
 // ---- the daemon ------------------------------------------------------------
 
-// Start `bvhd serve` on a temporary clips directory holding walk.bvh (and
-// `extraClips`: {id: text}), with `config` merged over {access_log: false}.
-// Returns the startServer() handle plus wsPort. The directory is removed by
-// removeTempDirs() (call it once the daemon is gone).
+// Daemons of stream_client.mjs's startStreamDaemon; their directories are
+// removed by removeTempDirs() (call it once the daemon is gone).
 const tempDirs = [];
 
 function removeTempDirs() {
   for (const dir of tempDirs.splice(0)) rmSync(dir, { recursive: true, force: true });
 }
 
-async function startDaemon({ config = {}, env = {}, extraClips = {} } = {}) {
-  const dir = tempDir('bvhd-stream-');
-  tempDirs.push(dir);
-  const clipsDir = path.join(dir, 'clips');
-  mkdirSync(clipsDir);
-  copyFileSync(path.join(projectRoot, 'clips', 'walk.bvh'), path.join(clipsDir, 'walk.bvh'));
-  for (const [id, text] of Object.entries(extraClips)) writeFileSync(path.join(clipsDir, `${id}.bvh`), text);
-  const configPath = path.join(dir, 'bvhd.json');
-  writeFileSync(configPath, JSON.stringify({ access_log: false, ...config }));
-  const server = await startServer({
-    args: ['--config', configPath, '--clips', clipsDir, '--port', '0', '--ws-port', '0',
-      '--web', path.join(projectRoot, 'web')],
-    env,
-    cwd: dir,
-  });
-  const m = server.log().match(/bvhd: streaming on ws:\/\/127\.0\.0\.1:(\d+)\/stream/);
-  assert.ok(m, `no "streaming on" line in:\n${server.log()}`);
-  return { ...server, wsPort: Number(m[1]) };
+function startDaemon({ config = {}, env = {}, extraClips = {} } = {}) {
+  return startStreamDaemon({ prefix: 'bvhd-stream-', tempDirs, config, env, extraClips });
 }
 
 // Stop a daemon with SIGTERM and check it went cleanly: exit 0, no

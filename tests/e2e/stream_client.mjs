@@ -1,6 +1,7 @@
 // stream_client.mjs - the test client of the WebSocket pose stream
 // (ws://…/stream, bvhd.v1), shared by stream.test.mjs, hostile.test.mjs and
-// flood.test.mjs (through hostile_support.mjs).
+// flood.test.mjs (through hostile_support.mjs), and the daemon they run
+// against (startStreamDaemon).
 //
 // A StreamClient records every message with its arrival time
 // (performance.now(), ms): text messages as parsed JSON objects with an
@@ -10,8 +11,12 @@
 // Every client opened here is remembered until it closes;
 // closeAllClients() (call it from `after`) terminates the rest.
 import assert from 'node:assert/strict';
+import { copyFileSync, mkdirSync, writeFileSync } from 'node:fs';
+import path from 'node:path';
 import { setTimeout as sleep } from 'node:timers/promises';
 import WebSocket from 'ws';
+import { projectRoot, tempDir } from './helpers.mjs';
+import { startServer } from './server.mjs';
 
 const openClients = new Set();
 
@@ -28,6 +33,31 @@ export function describeLast(messages) {
 
 export function closeAllClients() {
   for (const client of [...openClients]) client.close();
+}
+
+// Start `bvhd serve` over a new temporary directory (named from prefix,
+// pushed to tempDirs for the caller to remove) whose clips are walk.bvh
+// (30 fps, 120 frames) plus `extraClips` ({id: text}), with `config` over
+// {access_log: false} and `env`. Returns the startServer() handle plus
+// wsPort.
+export async function startStreamDaemon({ prefix, tempDirs, config = {}, env = {}, extraClips = {} }) {
+  const dir = tempDir(prefix);
+  tempDirs.push(dir);
+  const clipsDir = path.join(dir, 'clips');
+  mkdirSync(clipsDir);
+  copyFileSync(path.join(projectRoot, 'clips', 'walk.bvh'), path.join(clipsDir, 'walk.bvh'));
+  for (const [id, text] of Object.entries(extraClips)) writeFileSync(path.join(clipsDir, `${id}.bvh`), text);
+  const configPath = path.join(dir, 'bvhd.json');
+  writeFileSync(configPath, JSON.stringify({ access_log: false, ...config }));
+  const server = await startServer({
+    args: ['--config', configPath, '--clips', clipsDir, '--port', '0', '--ws-port', '0',
+      '--web', path.join(projectRoot, 'web')],
+    env,
+    cwd: dir,
+  });
+  const m = server.log().match(/bvhd: streaming on ws:\/\/127\.0\.0\.1:(\d+)\/stream/);
+  assert.ok(m, `no "streaming on" line in:\n${server.log()}`);
+  return { ...server, wsPort: Number(m[1]) };
 }
 
 export class StreamClient {
