@@ -166,6 +166,11 @@ $(BUILD)/bench/bench_stream_client: bench/bench_stream_client.c bench/bench_stre
 	@mkdir -p $(dir $@)
 	$(CC) $(WARN) $(OPT) $(filter %.c,$^) $(PKG_CFLAGS) $(PKG_LIBS) -lpthread -lm -o $@
 
+# the kernel's own cost of a stream frame here: bare send()s over loopback (bench_stream.sh's floor)
+$(BUILD)/bench/bench_send_floor: bench/bench_send_floor.c
+	@mkdir -p $(dir $@)
+	$(CC) $(WARN) $(OPT) $< -lpthread -o $@
+
 $(BUILD)/bench/bench_peers: bench/bench_peers.c $(call rel_objs,$(CORE_SRC))
 	@mkdir -p $(dir $@)
 	$(CC) $(WARN) $(OPT) -Isrc $^ -lm -o $@
@@ -174,7 +179,7 @@ $(BUILD)/bench/bench_peers: bench/bench_peers.c $(call rel_objs,$(CORE_SRC))
 # alternating rounds, bvhd beside three.js, numpy/scipy, nginx and the strtod reader).
 # Knobs: BENCH_ROUNDS (3), BENCH_QUICK=1 (a short run); docs/BENCHMARKS.md.
 # tools/bench_deps.sh installs the peers it lacks (apt-get as root; npm ci).
-bench: $(BUILD)/bench/bench_core $(BUILD)/bench/bench_ik $(BUILD)/bench/bench_peers $(BUILD)/bench/bench_stream_client $(BUILD)/bvhd
+bench: $(BUILD)/bench/bench_core $(BUILD)/bench/bench_ik $(BUILD)/bench/bench_peers $(BUILD)/bench/bench_stream_client $(BUILD)/bench/bench_send_floor $(BUILD)/bvhd
 	@tools/bench_deps.sh
 	node bench/bench_summary.mjs
 

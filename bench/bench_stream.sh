@@ -43,6 +43,7 @@ bvhd=${1:-$root/build/bvhd}
 bvhd=$(cd "$(dirname "$bvhd")" && pwd)/$(basename "$bvhd")
 client=${BENCH_STREAM_CLIENT:-c}
 client_bin=${BENCH_STREAM_CLIENT_BIN:-$root/build/bench/bench_stream_client}
+floor_bin=${BENCH_STREAM_FLOOR_BIN:-$root/build/bench/bench_send_floor}
 if [ "$client" = node ]; then
     command -v node >/dev/null 2>&1 || die "node is missing"
     [ -d "$root/node_modules/ws" ] || die "the npm package ws is missing: run npm ci in $root"
@@ -97,10 +98,34 @@ else
     ws_port=$(curl -sf --max-time 5 "http://127.0.0.1:$http_port/stream-info" | sed -n 's/.*"port":\([0-9][0-9]*\).*/\1/p')
     duration=$(curl -sf --max-time 5 "http://127.0.0.1:$http_port/clips/walk" | sed -n 's/.*"duration":\([0-9.eE+-][0-9.eE+-]*\).*/\1/p')
     [ -n "$ws_port" ] && [ -n "$duration" ] || die "no stream port or no clip walk at http://127.0.0.1:$http_port/"
+    frame_bytes=$(curl -sf --max-time 5 "http://127.0.0.1:$http_port/clips/walk/frames/0" | wc -c)
+    # the client's table as it comes; its SUMMARY line is printed last, with the floor's fields
     "$client_bin" --port "$ws_port" --pid "$bvhd_pid" --duration "$duration" \
         --fps "${BENCH_STREAM_FPS:-60}" --window "${BENCH_STREAM_WINDOW:-3}" \
         --levels "${BENCH_STREAM_LEVELS:-500,1000,2000,3000}" \
-        --threads "${BENCH_STREAM_THREADS:-1}" --engine "${BENCH_STREAM_ENGINE:-raw}" || status=$?
+        --threads "${BENCH_STREAM_THREADS:-1}" --engine "${BENCH_STREAM_ENGINE:-raw}" \
+        >"$tmp/client.out" || status=$?
+    grep -v '^SUMMARY stream' "$tmp/client.out" || true
+    summary=$(grep '^SUMMARY stream' "$tmp/client.out" | tail -n 1)
 fi
 kill -0 "$bvhd_pid" 2>/dev/null || { cat "$tmp/bvhd.log" >&2; die "bvhd died during the benchmark"; }
+if [ "$client" != node ]; then
+    # The floor: bare send()s of a frame's size over as many loopback connections as the
+    # level each format's CPU figure was taken at (bench_send_floor.c), so that figure can be
+    # read against what the kernel alone costs here, in the same run.
+    extra=""
+    if [ -n "$summary" ] && [ -x "$floor_bin" ]; then
+        for format in json binary; do
+            n=$(printf '%s\n' "$summary" | sed -n "s/.* ${format}_streams=\([0-9]*\).*/\1/p")
+            [ -n "$n" ] && [ "$n" -gt 0 ] || n=${BENCH_STREAM_LEVELS:-500}; n=${n%%,*}
+            floor_out=$("$floor_bin" --streams "$n" --bytes "${frame_bytes:-1024}" \
+                --fps "${BENCH_STREAM_FPS:-60}" --seconds "${BENCH_STREAM_WINDOW:-3}") ||
+                { printf '%s\n' "$floor_out" >&2; die "bench_send_floor failed"; }
+            printf '%s (%s level)\n' "$(printf '%s\n' "$floor_out" | head -n 1)" "$format"
+            extra="$extra ${format}_floor_ms_per_1000=$(printf '%s\n' "$floor_out" |
+                sed -n 's/^SUMMARY floor .* ms_per_1000=\([0-9.]*\) .*/\1/p')"
+        done
+    fi
+    [ -n "$summary" ] && echo "$summary$extra"
+fi
 exit "$status"

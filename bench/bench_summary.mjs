@@ -425,8 +425,11 @@ if (stream) {
   for (const format of ['json', 'binary']) {
     const streams = stream[`${format}_streams`];
     const cpu = Number(stream[`${format}_cpu_ms_per_1000`]);
+    // the kernel's own cost of a send() per frame here, at the same level (bench_send_floor.c)
+    const floor = Number(stream[`${format}_floor_ms_per_1000`]);
     row(`${format === 'json' ? 'JSON' : 'binary'} 60 fps streams; CPU/1000 frames`,
-      `${streams}; ${fmt(cpu, 2)} ms`, '', '', '>= 2000; <= 5 ms', verdictOf(streams >= 2000 && cpu <= 5));
+      `${streams}; ${fmt(cpu, 2)} ms`, Number.isFinite(floor) ? `bare send() ${fmt(floor, 2)} ms` : '',
+      Number.isFinite(floor) ? x(cpu / floor, 2) : '', '>= 2000; <= 5 ms', verdictOf(streams >= 2000 && cpu <= 5));
   }
 } else {
   row('WebSocket streams at 60 fps', 'failed (see logs/stream.log)', '', '', '>= 2000; <= 5 ms', '-');
