@@ -411,8 +411,8 @@ static void solve_unlimited(ik_chain *chain, const double target_in[3], int max_
  *  - the turns as quaternions only for the rotations, composed off the
  *    chain of dependent steps: D_i = (a_i × u_i, r_i + a_i·u_i) / (2 r_i),
  *    of length cos(θ_i / 2) <= 1, so the products W_m = D_1 ⋯ D_m · W_m
- *    and G = G·D_0 shrink; they are composed and normalised every 32 / p
- *    sweeps (before they could underflow) and at the end.
+ *    and G = G·D_0 shrink; they are composed every sweep and normalised
+ *    every 32 / p sweeps (before they could underflow) and at the end.
  * Each sweep's dependent steps are the p - 1 square roots of the
  * recurrence and one for the last pivot's distance to the target, where
  * the deferred sweep had two per turn and a chain of quaternion products
@@ -425,12 +425,22 @@ static void solve_unlimited(ik_chain *chain, const double target_in[3], int max_
  * ====================================================================== */
 enum { SHORT_PIVOTS = 8 };
 
+/* solve_short_p and its helpers are inlined into one copy per chain length */
+#if defined(__GNUC__)
+#define SHORT_INLINE static inline __attribute__((always_inline))
+#define SHORT_UNROLL _Pragma("GCC unroll 8")
+#else
+#define SHORT_UNROLL
+#define SHORT_INLINE static inline
+#endif
+
 /* The pose of the working state (G and W_m unit): body_rotations = G·W_m,
  * points from them (Z_{m+1} = Z_m + W_m·(Z0_{m+1} - Z0_m)), the end
  * included. */
-static void short_pose(ik_chain *chain, const double g[4], const double (*w)[4])
+SHORT_INLINE void short_pose(ik_chain *chain, const double g[4], const double (*w)[4],
+                             const int p)
 {
-    int p = chain->pivot_count;
+    SHORT_UNROLL
     for (int m = 0; m < p; m++) {
         double *q = chain->body_rotations + 4 * m, link[3];
         if (m == 0) {
@@ -455,44 +465,48 @@ static void general_sweeps(ik_chain *chain, const double target[3], int iteratio
     }
 }
 
-/* Compose `count` sweeps' turns (turns[s][i] = D_i of sweep s, in order)
- * into the working rotations: W_m = D_1 ⋯ D_m · W_m (m >= 1) and
- * G = G · D_0 per sweep, then rescale them to unit length (the products
- * only shrink: |D_i| <= 1). */
-static void short_compose(int p, double (*w)[4], double g[4], double (*turns)[SHORT_PIVOTS][4],
-                          int count)
+/* Compose one sweep's turns d[i] = D_i into the working rotations:
+ * W_m = D_1 ⋯ D_m · W_m (m >= 1) and G = G · D_0. */
+SHORT_INLINE void short_compose(const int p, double (*w)[4], double g[4], const double (*d)[4])
 {
-    for (int s = 0; s < count; s++) {
-        const double (*d)[4] = (const double (*)[4])turns[s];
-        double carry[4];
-        for (int m = 1; m < p; m++) {
-            if (m == 1)
-                quat_copy(carry, d[1]);
-            else
-                quat_mul(carry, carry, d[m]);
-            quat_mul(w[m], carry, w[m]);
-        }
-        quat_mul(g, g, d[0]);
+    double carry[4];
+    SHORT_UNROLL
+    for (int m = 1; m < p; m++) {
+        if (m == 1)
+            quat_copy(carry, d[1]);
+        else
+            quat_mul(carry, carry, d[m]);
+        quat_mul(w[m], carry, w[m]);
     }
+    quat_mul(g, g, d[0]);
+}
+
+/* Rescale the composed rotations to unit length (the products only
+ * shrink: |D_i| <= 1). */
+SHORT_INLINE void short_normalize(const int p, double (*w)[4], double g[4])
+{
     quat_normalize(g, g);
+    SHORT_UNROLL
     for (int m = 1; m < p; m++)
         quat_normalize(w[m], w[m]);
 }
 
-static void solve_short(ik_chain *chain, const double target[3], int max_iterations,
-                        double tolerance, ik_result *result)
+/* The solve for a chain of p pivots; always inlined into one copy per p
+ * (solve_short below), where the constant p lets the compiler unroll every
+ * loop and keep the short arrays in registers. */
+SHORT_INLINE void solve_short_p(ik_chain *chain, const double target[3], int max_iterations,
+                                double tolerance, ik_result *result, const int p)
 {
-    /* sweeps whose turns wait to be composed: each |D_i|² is at least
+    /* sweeps between normalisations of the rotations: each |D_i|² is at least
      * 0.25e-8 (a nearer half turn goes to the general sweep), so 32
      * turns shrink a unit product to no less than 5e-275, far above the
      * smallest double (2.2e-308) */
     enum { CHUNK = 32 };
-    const int p = chain->pivot_count, chunk = CHUNK / p;
+    const int chunk = CHUNK / p;
     const double *z0 = chain->points;
     const double stall = 1e-14 * (chain->length > 0.0 ? chain->length : 1.0);
     double c[SHORT_PIVOTS][3];          /* links, working frame */
     double w[SHORT_PIVOTS][4];          /* W_m, working frame (w[0] unused: I) */
-    double turns[CHUNK][SHORT_PIVOTS][4]; /* the turns D_i of the last sweeps */
     double u[SHORT_PIVOTS][3];          /* unit Z_i → target */
     double r[SHORT_PIVOTS];             /* |end - Z_i| at pivot i's turn */
     double inverse_x[SHORT_PIVOTS];     /* 1 / r_i² */
@@ -500,6 +514,7 @@ static void solve_short(ik_chain *chain, const double target[3], int max_iterati
     double tw[3];                       /* target - Z_0, working frame */
     vec3_sub(tw, target, z0);
     const double reach = vec3_length(tw);
+    SHORT_UNROLL
     for (int m = 0; m < p; m++) {
         vec3_copy(c[m], chain->links0 + 3 * m);
         quat_identity(w[m]);
@@ -521,6 +536,7 @@ static void solve_short(ik_chain *chain, const double target[3], int max_iterati
         double inverse_b[SHORT_PIVOTS]; /* 1 / |b_i| */
         bool degenerate = false;
         vec3_scale(u[0], tw, inverse_reach);
+        SHORT_UNROLL
         for (int i = 1; i < p; i++) {
             vec3_add(at, at, c[i - 1]);
             double b[3];
@@ -535,6 +551,7 @@ static void solve_short(ik_chain *chain, const double target[3], int max_iterati
          * rounding moves off L_m): the turns below are rotations only when
          * r_i is |a_i|. A negative x (rounding, r_i ~ 0) gives a NaN r_i,
          * which the zero-distance test catches with the zero. */
+        SHORT_UNROLL
         for (int i = p - 1; i >= 0; i--) {
             double x = vec3_dot(c[i], c[i]);
             if (i < p - 1)
@@ -548,11 +565,13 @@ static void solve_short(ik_chain *chain, const double target[3], int max_iterati
          * after it) and r_i (1 + cos θ_i), θ_i the turn's angle */
         double a[SHORT_PIVOTS][3], cosine_r[SHORT_PIVOTS];
         vec3_copy(a[p - 1], c[p - 1]);
+        SHORT_UNROLL
         for (int i = 0; i < p - 1; i++) {
             a[i][0] = c[i][0] + r[i + 1] * u[i + 1][0];
             a[i][1] = c[i][1] + r[i + 1] * u[i + 1][1];
             a[i][2] = c[i][2] + r[i + 1] * u[i + 1][2];
         }
+        SHORT_UNROLL
         for (int i = 0; i < p; i++) {
             cosine_r[i] = r[i] + vec3_dot(a[i], u[i]);
             /* within 0.01° of a half turn the half vector has no direction */
@@ -561,15 +580,16 @@ static void solve_short(ik_chain *chain, const double target[3], int max_iterati
         if (degenerate) {
             /* an end or the target on a pivot (no direction to turn to), or
              * a near half turn: the general sweep from here */
-            short_compose(p, w, g, turns, pending);
-            short_pose(chain, g, w);
+            short_normalize(p, w, g);
+            short_pose(chain, g, w, p);
             result->error = error;
             general_sweeps(chain, target, iteration, max_iterations, tolerance, result);
             return;
         }
         /* the turns' quaternions, for the rotations only; |D_i|² =
          * (1 + cos θ_i) / 2 */
-        double (*d)[4] = turns[pending++];
+        double d[SHORT_PIVOTS][4];
+        SHORT_UNROLL
         for (int i = 0; i < p; i++) {
             double half = 0.5 * r[i] * inverse_x[i]; /* 1 / (2 r) */
             d[i][0] = (a[i][1] * u[i][2] - a[i][2] * u[i][1]) * half;
@@ -579,11 +599,13 @@ static void solve_short(ik_chain *chain, const double target[3], int max_iterati
         }
         /* the links turned by the turns at pivots p-2 .. 1, each by two
          * reflections: v + (2 a·v / r) u - (h·v) h / (r (r + a·u)) */
+        SHORT_UNROLL
         for (int i = p - 2; i >= 1; i--) {
             double z = 1.0 / (r[i] * cosine_r[i]), twice = 2.0 * r[i] * inverse_x[i], h[3];
             h[0] = a[i][0] + r[i] * u[i][0];
             h[1] = a[i][1] + r[i] * u[i][1];
             h[2] = a[i][2] + r[i] * u[i][2];
+            SHORT_UNROLL
             for (int m = i; m < p - 1; m++) {
                 double *v = c[m];
                 double toward = twice * vec3_dot(a[i], v), across = z * vec3_dot(h, v);
@@ -594,12 +616,14 @@ static void solve_short(ik_chain *chain, const double target[3], int max_iterati
         }
         /* the last link from the end; the target turned back */
         double at_last[3] = {0.0, 0.0, 0.0};
+        SHORT_UNROLL
         for (int m = 0; m < p - 1; m++)
             vec3_add(at_last, at_last, c[m]);
         vec3_sub(c[p - 1], a[0], at_last);
         vec3_scale(tw, a[0], reach * (r[0] * inverse_x[0]));
-        if (pending == chunk) {
-            short_compose(p, w, g, turns, pending);
+        short_compose(p, w, g, (const double (*)[4])d);
+        if (++pending == chunk) {
+            short_normalize(p, w, g);
             pending = 0;
         }
         double previous = error;
@@ -608,9 +632,9 @@ static void solve_short(ik_chain *chain, const double target[3], int max_iterati
         bool stop = error <= tolerance || (iteration > 0 && fabs(previous - error) <= stall);
         if (stop || final) {
             /* the end the output pose has, from the rotations, decides */
-            short_compose(p, w, g, turns, pending);
+            short_normalize(p, w, g);
             pending = 0;
-            short_pose(chain, g, w);
+            short_pose(chain, g, w, p);
             error = vec3_distance(chain->points + 3 * p, target);
             stop = error <= tolerance || (iteration > 0 && fabs(previous - error) <= stall);
         }
@@ -623,6 +647,24 @@ static void solve_short(ik_chain *chain, const double target[3], int max_iterati
     result->iterations = iteration;
     result->error = error;
     result->reached = error <= tolerance;
+}
+
+/* One copy of solve_short_p per chain length, 1 .. SHORT_PIVOTS pivots
+ * (ik_chain_new makes no chain of none). */
+static void solve_short(ik_chain *chain, const double target[3], int max_iterations,
+                        double tolerance, ik_result *result)
+{
+    switch (chain->pivot_count) {
+#define SHORT_CASE(n)                                                                      \
+    case n:                                                                                \
+        solve_short_p(chain, target, max_iterations, tolerance, result, n);                \
+        return;
+        SHORT_CASE(1) SHORT_CASE(2) SHORT_CASE(3) SHORT_CASE(4)
+        SHORT_CASE(5) SHORT_CASE(6) SHORT_CASE(7) SHORT_CASE(8)
+#undef SHORT_CASE
+    default:
+        return;
+    }
 }
 
 void ik_solve_ccd(ik_chain *chain, const ik_options *options, const double target[3],
