@@ -509,6 +509,7 @@ SHORT_INLINE void solve_short_p(ik_chain *chain, const double target[3], int max
     double w[SHORT_PIVOTS][4];          /* W_m, working frame (w[0] unused: I) */
     double u[SHORT_PIVOTS][3];          /* unit Z_i → target */
     double r[SHORT_PIVOTS];             /* |end - Z_i| at pivot i's turn */
+    double squared[SHORT_PIVOTS];       /* r_i², the x whose root r_i is */
     double inverse_x[SHORT_PIVOTS];     /* 1 / r_i² */
     double g[4] = {0.0, 0.0, 0.0, 1.0};
     double tw[3];                       /* target - Z_0, working frame */
@@ -532,8 +533,7 @@ SHORT_INLINE void solve_short_p(ik_chain *chain, const double target[3], int max
          * square root; the recurrence needs c_{i-1}·u_i = (c_{i-1}·b_i)/|b_i|,
          * so the dot product does not wait for u_i */
         double at[3] = {0.0, 0.0, 0.0}; /* Z_i - Z_0 */
-        double along[SHORT_PIVOTS];     /* c_{i-1}·b_i */
-        double inverse_b[SHORT_PIVOTS]; /* 1 / |b_i| */
+        double twice_along[SHORT_PIVOTS]; /* 2 c_{i-1}·u_i */
         bool degenerate = false;
         vec3_scale(u[0], tw, inverse_reach);
         SHORT_UNROLL
@@ -543,19 +543,23 @@ SHORT_INLINE void solve_short_p(ik_chain *chain, const double target[3], int max
             vec3_sub(b, tw, at);
             double bb = vec3_dot(b, b);
             degenerate |= !(bb >= 1e-24);
-            along[i] = vec3_dot(c[i - 1], b);
-            inverse_b[i] = sqrt(bb) * (1.0 / bb);
-            vec3_scale(u[i], b, inverse_b[i]);
+            double inverse_b = sqrt(bb) * (1.0 / bb);
+            twice_along[i] = 2.0 * vec3_dot(c[i - 1], b) * inverse_b;
+            vec3_scale(u[i], b, inverse_b);
         }
         /* the distances, end to base, from the links' own lengths (which
          * rounding moves off L_m): the turns below are rotations only when
-         * r_i is |a_i|. A negative x (rounding, r_i ~ 0) gives a NaN r_i,
-         * which the zero-distance test catches with the zero. */
+         * r_i is |a_i|. r_i² enters the next step as the x it is the root
+         * of, and 2 c·u_i is ready before r_i, so from one square root to
+         * the next there are one product and one sum. A negative x
+         * (rounding, r_i ~ 0) gives a NaN r_i, which the zero-distance
+         * test catches with the zero. */
         SHORT_UNROLL
         for (int i = p - 1; i >= 0; i--) {
             double x = vec3_dot(c[i], c[i]);
             if (i < p - 1)
-                x += r[i + 1] * r[i + 1] + (2.0 * r[i + 1] * along[i + 1]) * inverse_b[i + 1];
+                x = (x + squared[i + 1]) + r[i + 1] * twice_along[i + 1];
+            squared[i] = x;
             r[i] = sqrt(x);
             inverse_x[i] = 1.0 / x;
             degenerate |= !(r[i] >= 1e-12);
