@@ -3,10 +3,12 @@
 --   wrk -s bench/wrk_ik.lua URL -- BODY
 --
 -- BODY is the JSON request object (clip, frame, start, end, target); every
--- request of every connection sends the same bytes. The request text is
--- built once per wrk thread, so wrk spends no time formatting it.
-
-local request_text
+-- request of every connection sends the same bytes. The script sets wrk's
+-- method, body and headers in init() and defines no request(), so wrk builds
+-- the request text once per connection and sends it as it is, as it does for
+-- the nginx target that runs no script: wrk shares the cores with the
+-- server, and calling into Lua for every request would cost the IK row
+-- client time the nginx row does not pay.
 
 function init(args)
     local body = args[1]
@@ -14,9 +16,7 @@ function init(args)
         io.stderr:write("wrk_ik.lua: pass the JSON body after --\n")
         os.exit(2)
     end
-    request_text = wrk.format("POST", "/ik", { ["Content-Type"] = "application/json" }, body)
-end
-
-function request()
-    return request_text
+    wrk.method = "POST"
+    wrk.body = body
+    wrk.headers["Content-Type"] = "application/json"
 end
