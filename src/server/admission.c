@@ -3,6 +3,7 @@
 
 #include <errno.h>
 #include <netinet/in.h>
+#include <pthread.h>
 #include <stdbool.h>
 #include <stdint.h>
 #include <stdio.h>
@@ -27,6 +28,7 @@ struct admission_ticket {
 };
 
 struct admission {
+    pthread_mutex_t lock;         /* guards what follows sizes (any service thread calls) */
     admission_sizes sizes;
     admission_ticket *unclaimed;  /* admitted, not yet claimed */
     int handshaking;
@@ -59,8 +61,13 @@ void admission_raise_fd_limit(const admission_sizes *sizes)
 admission *admission_new(const config *cfg)
 {
     admission *a = calloc(1, sizeof *a);
-    if (a)
-        admission_sizes_of(cfg, &a->sizes);
+    if (a == NULL)
+        return NULL;
+    if (pthread_mutex_init(&a->lock, NULL)) {
+        free(a);
+        return NULL;
+    }
+    admission_sizes_of(cfg, &a->sizes);
     return a;
 }
 
@@ -69,10 +76,46 @@ const admission_sizes *admission_sizes_get(const admission *a)
     return &a->sizes;
 }
 
-admission_ticket *admission_claim(admission *a)
+static size_t bucket_of(const unsigned char key[KEY_BYTES]);
+
+/* The unlocked halves of claim, established and release (the lock held). */
+static admission_ticket *claim_locked(admission *a)
 {
     admission_ticket *t = a->unclaimed;
     a->unclaimed = NULL;
+    return t;
+}
+
+static void established_locked(admission *a, admission_ticket *t)
+{
+    if (t && t->handshaking) {
+        t->handshaking = false;
+        a->handshaking--;
+    }
+}
+
+static void release_locked(admission *a, admission_ticket *t)
+{
+    if (t == NULL)
+        return;
+    established_locked(a, t);
+    peer *from = t->from;
+    free(t);
+    if (from == NULL || --from->connections > 0)
+        return;
+    for (peer **link = &a->buckets[bucket_of(from->key)]; *link; link = &(*link)->next)
+        if (*link == from) {
+            *link = from->next;
+            free(from);
+            return;
+        }
+}
+
+admission_ticket *admission_claim(admission *a)
+{
+    pthread_mutex_lock(&a->lock);
+    admission_ticket *t = claim_locked(a);
+    pthread_mutex_unlock(&a->lock);
     return t;
 }
 
@@ -80,12 +123,13 @@ void admission_free(admission *a)
 {
     if (a == NULL)
         return;
-    admission_release(a, admission_claim(a));
+    release_locked(a, claim_locked(a));
     for (size_t b = 0; b < BUCKETS; b++)
         for (peer *p = a->buckets[b], *next; p; p = next) {
             next = p->next;
             free(p);
         }
+    pthread_mutex_destroy(&a->lock);
     free(a);
 }
 
@@ -143,23 +187,21 @@ static void refuse(int socket_fd, const char *reason)
         ;
 }
 
-int admission_admit(admission *a, const struct sockaddr *address, int socket_fd)
+/* Decide with the lock held: NULL admits (the ticket waits in a->unclaimed),
+ * or the reason of a refusal. */
+static const char *admit_locked(admission *a, const struct sockaddr *address)
 {
-    admission_release(a, admission_claim(a));
-    if (a->handshaking >= a->sizes.handshakes) {
-        refuse(socket_fd, "too many connections in their handshake; try again");
-        return -1;
-    }
+    release_locked(a, claim_locked(a));
+    if (a->handshaking >= a->sizes.handshakes)
+        return "too many connections in their handshake; try again";
     unsigned char key[KEY_BYTES];
     peer *from = NULL;
     if (key_of(address, key)) {
         size_t b = bucket_of(key);
         for (from = a->buckets[b]; from && memcmp(from->key, key, KEY_BYTES) != 0; from = from->next)
             ;
-        if (from && a->sizes.per_address > 0 && from->connections >= a->sizes.per_address) {
-            refuse(socket_fd, "too many connections from this address");
-            return -1;
-        }
+        if (from && a->sizes.per_address > 0 && from->connections >= a->sizes.per_address)
+            return "too many connections from this address";
         if (from == NULL && (from = calloc(1, sizeof *from)) != NULL) {
             memcpy(from->key, key, KEY_BYTES);
             from->next = a->buckets[b];
@@ -167,44 +209,49 @@ int admission_admit(admission *a, const struct sockaddr *address, int socket_fd)
         }
     }
     admission_ticket *t = malloc(sizeof *t);
-    if (t == NULL) {
-        refuse(socket_fd, "out of memory");
-        return -1; /* an empty peer left behind is freed with the table */
-    }
+    if (t == NULL)
+        return "out of memory"; /* an empty peer left behind is freed with the table */
     if (from)
         from->connections++;
     *t = (admission_ticket){.from = from, .handshaking = true};
     a->handshaking++;
     a->unclaimed = t;
-    return 0;
+    return NULL;
+}
+
+int admission_admit(admission *a, const struct sockaddr *address, int socket_fd)
+{
+    pthread_mutex_lock(&a->lock);
+    const char *refused = admit_locked(a, address);
+    pthread_mutex_unlock(&a->lock);
+    if (refused == NULL)
+        return 0;
+    refuse(socket_fd, refused); /* outside the lock: it writes to the socket */
+    return -1;
 }
 
 void admission_established(admission *a, admission_ticket *t)
 {
-    if (t && t->handshaking) {
-        t->handshaking = false;
-        a->handshaking--;
-    }
+    if (t == NULL)
+        return;
+    pthread_mutex_lock(&a->lock);
+    established_locked(a, t);
+    pthread_mutex_unlock(&a->lock);
 }
 
 void admission_release(admission *a, admission_ticket *t)
 {
     if (t == NULL)
         return;
-    admission_established(a, t);
-    peer *from = t->from;
-    free(t);
-    if (from == NULL || --from->connections > 0)
-        return;
-    for (peer **link = &a->buckets[bucket_of(from->key)]; *link; link = &(*link)->next)
-        if (*link == from) {
-            *link = from->next;
-            free(from);
-            return;
-        }
+    pthread_mutex_lock(&a->lock);
+    release_locked(a, t);
+    pthread_mutex_unlock(&a->lock);
 }
 
 int admission_handshaking(const admission *a)
 {
-    return a->handshaking;
+    pthread_mutex_lock((pthread_mutex_t *)&a->lock);
+    int n = a->handshaking;
+    pthread_mutex_unlock((pthread_mutex_t *)&a->lock);
+    return n;
 }

@@ -7,8 +7,9 @@
  * the table when a connection has completed its WebSocket handshake and
  * when it is gone. Counting is by IPv4 address, or by IPv6 /64 (one host
  * is usually given a whole /64); an IPv4-mapped IPv6 address counts as
- * its IPv4 address. Not thread-safe: the stream's service thread owns it.
- * No libwebsockets here (stream.c is the only file that includes it).
+ * its IPv4 address. Thread-safe: the stream's service threads (ws_threads)
+ * share one table, guarded by a mutex; admission_admit writes its 503
+ * outside it. No libwebsockets here (stream.c is the only file that includes it).
  */
 #ifndef BVHD_SERVER_ADMISSION_H
 #define BVHD_SERVER_ADMISSION_H
@@ -53,7 +54,9 @@ const admission_sizes *admission_sizes_get(const admission *a);
 int admission_admit(admission *a, const struct sockaddr *peer, int socket_fd);
 
 /* The ticket of the connection admitted last (NULL when none waits); the
- * caller keeps it with that connection. */
+ * caller keeps it with that connection. One slot for the whole table: only
+ * the thread that calls admission_admit (the stream's accepting thread)
+ * may claim, between one admit and the next. */
 admission_ticket *admission_claim(admission *a);
 
 /* The connection of `ticket` finished its WebSocket handshake: it no

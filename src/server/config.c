@@ -86,6 +86,10 @@ static const config_key keys[] = {
      "origins allowed by CORS (exact match, or \"*\"); empty = CORS off"},
     {"ws_max_clients", KEY_INT, FIELD(ws_max_clients), "1024", 1, 100000,
      "WebSocket: most simultaneous clients"},
+    {"ws_threads", KEY_INT, FIELD(ws_threads), "0", 0, 64,
+     "WebSocket: service threads sending the streams, each with its own connections, timer "
+     "and stream_cache_mb / ws_threads of the frame cache (0 = one per online core; 1 = one "
+     "thread for every connection)"},
     {"ws_max_message_bytes", KEY_LONG, FIELD(ws_max_message_bytes), "65536", 64, 1L << 24,
      "WebSocket: largest client message (closed with 1008 beyond)"},
     {"ws_idle_timeout_s", KEY_INT, FIELD(ws_idle_timeout_s), "120", 1, 86400,

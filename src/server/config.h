@@ -40,6 +40,7 @@ typedef struct {
     int cors_origin_count;
     char cors_origins[CONFIG_MAX_ORIGINS][256]; /* allowed Origin values; none = CORS off */
     int ws_max_clients;            /* WebSocket: simultaneous clients */
+    int ws_threads;                /* WebSocket: service threads; 0 = one per online core */
     long ws_max_message_bytes;     /* WebSocket: largest client message */
     int ws_idle_timeout_s;         /* WebSocket: close after this long without traffic */
     int ws_max_messages_per_s;     /* WebSocket: client message rate limit */
