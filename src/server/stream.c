@@ -8,11 +8,24 @@
  * written before it, and its place in the schedule: one libwebsockets timer
  * serves every connection from a heap ordered by due time, and a frame due
  * in a batch is written at once when nothing waits before it (no round trip
- * through poll). Who may connect at all is admission.c's. Everything except
- * stream_client_metrics() and stream_stop() runs on the service thread.
+ * through poll). Who may connect at all is admission.c's.
+ *
+ * Threads (config ws_threads): one libwebsockets context per service
+ * thread, each with its own connections, schedule, timer and grid cache,
+ * so a connection and everything it touches stays on one thread. Debian's
+ * libwebsockets is built with LWS_MAX_SMP 1 (count_threads is clamped to
+ * one) and its LWS_SERVER_OPTION_ALLOW_LISTEN_SHARE does not set
+ * SO_REUSEPORT there, so the first context alone listens: its filter
+ * admits each new socket and gives it to the least loaded thread; another
+ * thread's gets a dup() of the socket (lws closes the original) through that
+ * worker's queue and adopts it when woken by lws_cancel_service(). What the
+ * threads share: admission (a mutex), the clients list (a mutex), the
+ * counters (atomics), next_id (atomic), the store (its own lock).
+ * stream_client_metrics() and stream_stop() run on other threads.
  */
 #include "server/stream.h"
 
+#include <fcntl.h>
 #include <libwebsockets.h>
 #include <pthread.h>
 #include <stdatomic.h>
@@ -50,9 +63,38 @@ static double clock_s(clockid_t id)
  * connections
  * ====================================================================== */
 
+enum { STREAM_MAX_THREADS = 64 };
+
+/* A socket accepted by the first thread for another one. */
+typedef struct {
+    int fd;
+    admission_ticket *ticket;
+} handoff;
+
+/* One service thread: its libwebsockets context and what its connections
+ * share, touched by that thread only (but load and the queue). */
+typedef struct worker {
+    struct stream *owner;
+    int index;
+    struct lws_context *context;
+    struct lws_vhost *vhost;
+    pthread_t thread;
+    bool running;
+    grid_cache *grids;             /* this thread's connections' shared frames */
+    schedule due;                  /* the connections' next frames */
+    lws_sorted_usec_list_t tick;   /* fires when the first is due */
+    bool in_batch;                 /* running due connections: frames go out at once */
+    double batch_now;
+    atomic_int load;               /* admitted sockets given to it, not yet destroyed */
+    admission_ticket *adopting;    /* the ticket of the socket being adopted */
+    pthread_mutex_t lock;          /* guards the queue (the first thread fills it) */
+    handoff *queue;
+    size_t queued, queue_capacity;
+} worker;
+
 typedef struct connection {
     struct lws *wsi;
-    struct stream *owner;
+    worker *owner;
     clients_entry counters;       /* id, frames sent and dropped (/metrics) */
     schedule_item due;            /* monotonic s (schedule.h) */
     session protocol;
@@ -73,19 +115,14 @@ struct stream {
     const config *cfg;
     store *clips;
     metrics *stats;
-    struct lws_context *context;
-    pthread_t thread;
     atomic_bool stopping;
     int port;
-    unsigned long next_id;
+    atomic_ulong next_id;
     clients clients;               /* read by /metrics */
     lws_retry_bo_t retry;
-    grid_cache *grids;
-    schedule due;                  /* the connections' next frames */
-    lws_sorted_usec_list_t tick;   /* fires when the first is due */
-    bool in_batch;                 /* running due connections: frames go out at once */
-    double batch_now;
     admission *door;               /* per-address and handshake caps (admission.h) */
+    int worker_count;
+    worker *workers;               /* [0] listens */
 };
 
 /* ---- the session's io: what session.c asks of the connection ---------- */
@@ -122,7 +159,7 @@ static void drop_pending(connection *c)
 {
     if (c->pending) {
         atomic_fetch_add_explicit(&c->counters.frames_dropped, 1, memory_order_relaxed);
-        atomic_fetch_add_explicit(&c->owner->stats->ws_frames_dropped, 1, memory_order_relaxed);
+        atomic_fetch_add_explicit(&c->owner->owner->stats->ws_frames_dropped, 1, memory_order_relaxed);
         grid_frame_release(c->pending);
         c->pending = NULL;
     }
@@ -138,7 +175,7 @@ static void io_ended(void *cls)
 static void count_sent(connection *c)
 {
     atomic_fetch_add_explicit(&c->counters.frames_sent, 1, memory_order_relaxed);
-    atomic_fetch_add_explicit(&c->owner->stats->ws_frames_sent, 1, memory_order_relaxed);
+    atomic_fetch_add_explicit(&c->owner->owner->stats->ws_frames_sent, 1, memory_order_relaxed);
 }
 
 static void io_send_frame(void *cls, grid_frame *frame)
@@ -170,8 +207,8 @@ static void io_send_frame(void *cls, grid_frame *frame)
 
 static void on_tick(lws_sorted_usec_list_t *timer);
 
-/* Arm the one timer for the connection due first. */
-static void arm(stream *st)
+/* Arm the thread's one timer for its connection due first. */
+static void arm(worker *st)
 {
     schedule_item *first = schedule_first(&st->due);
     if (first == NULL)
@@ -184,7 +221,7 @@ static void arm(stream *st)
 /* Run every connection due within BATCH_EARLY_S, then arm for the next. */
 static void on_tick(lws_sorted_usec_list_t *timer)
 {
-    stream *st = lws_container_of(timer, stream, tick);
+    worker *st = lws_container_of(timer, worker, tick);
     double now = monotonic_s(), realtime = realtime_s();
     st->in_batch = true;
     st->batch_now = now;
@@ -206,7 +243,7 @@ static void on_tick(lws_sorted_usec_list_t *timer)
 static void io_schedule(void *cls, double delay_s)
 {
     connection *c = cls;
-    stream *st = c->owner;
+    worker *st = c->owner;
     if (delay_s < 0) {
         schedule_remove(&st->due, &c->due);
         return;
@@ -224,7 +261,7 @@ static void io_dropped(void *cls, long long count)
 {
     connection *c = cls;
     atomic_fetch_add_explicit(&c->counters.frames_dropped, (unsigned long)count, memory_order_relaxed);
-    atomic_fetch_add_explicit(&c->owner->stats->ws_frames_dropped, (unsigned long)count,
+    atomic_fetch_add_explicit(&c->owner->owner->stats->ws_frames_dropped, (unsigned long)count,
                               memory_order_relaxed);
 }
 
@@ -238,12 +275,13 @@ static int close_with(struct lws *wsi, enum lws_close_status status, const char 
     return -1;
 }
 
-static int on_established(struct lws *wsi, stream *st, connection *c)
+static int on_established(struct lws *wsi, worker *w, connection *c)
 {
+    stream *st = w->owner;
     memset(c, 0, sizeof *c);
     c->wsi = wsi;
-    c->owner = st;
-    c->counters.id = ++st->next_id;
+    c->owner = w;
+    c->counters.id = atomic_fetch_add(&st->next_id, 1) + 1;
     c->rate_window = monotonic_s();
     c->due = (schedule_item)SCHEDULE_ITEM_INIT;
     /* room for a second's worth of replies at the message rate limit:
@@ -251,7 +289,7 @@ static int on_established(struct lws *wsi, stream *st, connection *c)
     bool ring = outbox_init(&c->control, st->cfg->ws_max_messages_per_s + 16);
     session_io io = {c, io_send_control, io_send_frame, io_schedule, io_dropped, io_ended};
     session_init(&c->protocol, st->clips, st->cfg->json_precision, &io);
-    session_set_grid(&c->protocol, st->grids);
+    session_set_grid(&c->protocol, w->grids);
     session_vmc vmc = {&vmc_session_ops, st->cfg->vmc_targets, st->cfg->vmc_target_count};
     session_set_vmc(&c->protocol, &vmc);
     admission_established(st->door, lws_get_opaque_user_data(wsi));
@@ -324,14 +362,15 @@ static int on_writeable(struct lws *wsi, connection *c)
     return 0;
 }
 
-static void on_closed(stream *st, connection *c)
+static void on_closed(worker *w, connection *c)
 {
     if (c->owner == NULL)
         return;
+    stream *st = w->owner;
     clients_remove(&st->clients, &c->counters);
     atomic_fetch_sub(&st->stats->ws_clients, 1);
     session_fini(&c->protocol);
-    schedule_remove(&st->due, &c->due);
+    schedule_remove(&w->due, &c->due);
     outbox_fini(&c->control);
     grid_frame_release(c->pending);
     grid_frame_release(c->after_frame);
@@ -339,24 +378,123 @@ static void on_closed(stream *st, connection *c)
     c->owner = NULL;
 }
 
+/* ---- handing sockets to the other threads ------------------------------ */
+
+/* The thread a new socket goes to: the least loaded (the first on ties). */
+static worker *least_loaded(stream *st)
+{
+    worker *best = &st->workers[0];
+    int best_load = atomic_load(&best->load);
+    for (int k = 1; k < st->worker_count; k++) {
+        int load = atomic_load(&st->workers[k].load);
+        if (load < best_load) {
+            best = &st->workers[k];
+            best_load = load;
+        }
+    }
+    return best;
+}
+
+/* On the first thread, for a socket just admitted (its ticket unclaimed):
+ * give a copy of it and its ticket to another thread. Returns true when
+ * given (the caller lets libwebsockets close the original), false to keep
+ * it here (the ticket stays unclaimed). */
+static bool hand_off(stream *st, int fd)
+{
+    worker *to = least_loaded(st);
+    if (to->index == 0)
+        return false;
+    int copy = fcntl(fd, F_DUPFD_CLOEXEC, 0);
+    if (copy < 0)
+        return false;
+    pthread_mutex_lock(&to->lock);
+    bool queued = true;
+    if (to->queued == to->queue_capacity) {
+        size_t capacity = to->queue_capacity ? 2 * to->queue_capacity : 64;
+        handoff *grown = realloc(to->queue, capacity * sizeof *grown);
+        if (grown) {
+            to->queue = grown;
+            to->queue_capacity = capacity;
+        } else {
+            queued = false;
+        }
+    }
+    if (queued) {
+        to->queue[to->queued++] = (handoff){copy, admission_claim(st->door)};
+        atomic_fetch_add(&to->load, 1);
+    }
+    pthread_mutex_unlock(&to->lock);
+    if (!queued) {
+        close(copy);
+        return false;
+    }
+    lws_cancel_service(to->context);
+    return true;
+}
+
+/* On a thread woken by lws_cancel_service(): adopt what was handed to it. */
+static void adopt_queued(worker *w)
+{
+    while (!atomic_load(&w->owner->stopping)) { /* stopping: stream_stop closes the rest */
+        pthread_mutex_lock(&w->lock);
+        handoff next = {-1, NULL};
+        if (w->queued) {
+            next = w->queue[0];
+            memmove(w->queue, w->queue + 1, --w->queued * sizeof *w->queue);
+        }
+        pthread_mutex_unlock(&w->lock);
+        if (next.fd < 0)
+            return;
+        /* LWS_CALLBACK_SERVER_NEW_CLIENT_INSTANTIATED takes the ticket */
+        w->adopting = next.ticket;
+        struct lws *wsi = lws_adopt_socket_vhost(w->vhost, next.fd); /* closes it on failure */
+        if (w->adopting) { /* never instantiated */
+            admission_release(w->owner->door, w->adopting);
+            w->adopting = NULL;
+            atomic_fetch_sub(&w->load, 1);
+        }
+        (void)wsi;
+    }
+}
+
 static int on_event(struct lws *wsi, enum lws_callback_reasons reason, void *user, void *in,
                     size_t len)
 {
     connection *c = user;
     struct lws_context *context = lws_get_context(wsi);
-    stream *st = context ? lws_context_user(context) : NULL;
+    worker *w = context ? lws_context_user(context) : NULL;
+    stream *st = w ? w->owner : NULL;
     switch (reason) {
-    case LWS_CALLBACK_FILTER_NETWORK_CONNECTION: { /* accepted: user is its peer and socket */
+    case LWS_CALLBACK_FILTER_NETWORK_CONNECTION: { /* accepted (the first thread): user is its
+                                                    * peer and socket */
         const struct lws_filter_network_conn_args *peer = user;
-        return admission_admit(st->door, (const struct sockaddr *)&peer->cli_addr,
-                               peer->accept_fd) ? 1 : 0;
+        if (admission_admit(st->door, (const struct sockaddr *)&peer->cli_addr, peer->accept_fd))
+            return 1;
+        return hand_off(st, peer->accept_fd) ? 1 : 0; /* 1: lws closes the original */
     }
-    case LWS_CALLBACK_SERVER_NEW_CLIENT_INSTANTIATED: /* the wsi of the one just admitted */
-        lws_set_opaque_user_data(wsi, admission_claim(st->door));
+    case LWS_CALLBACK_SERVER_NEW_CLIENT_INSTANTIATED: { /* the wsi of the one just admitted */
+        admission_ticket *ticket;
+        if (w->adopting) { /* handed to this thread */
+            ticket = w->adopting;
+            w->adopting = NULL;
+        } else if ((ticket = admission_claim(st->door)) != NULL) {
+            atomic_fetch_add(&w->load, 1);
+        }
+        lws_set_opaque_user_data(wsi, ticket);
         return 0;
+    }
     case LWS_CALLBACK_WSI_DESTROY: /* every wsi; an admitted one has its ticket */
-        if (st)
-            admission_release(st->door, lws_get_opaque_user_data(wsi));
+        if (st) {
+            admission_ticket *ticket = lws_get_opaque_user_data(wsi);
+            if (ticket) {
+                admission_release(st->door, ticket);
+                atomic_fetch_sub(&w->load, 1);
+            }
+        }
+        return 0;
+    case LWS_CALLBACK_EVENT_WAIT_CANCELLED:
+        if (w)
+            adopt_queued(w);
         return 0;
     case LWS_CALLBACK_FILTER_PROTOCOL_CONNECTION: {
         char uri[64];
@@ -365,13 +503,13 @@ static int on_event(struct lws *wsi, enum lws_callback_reasons reason, void *use
         return 0;
     }
     case LWS_CALLBACK_ESTABLISHED:
-        return on_established(wsi, st, c);
+        return on_established(wsi, w, c);
     case LWS_CALLBACK_RECEIVE:
         return on_receive(wsi, st, c, in, len);
     case LWS_CALLBACK_SERVER_WRITEABLE:
         return on_writeable(wsi, c);
     case LWS_CALLBACK_CLOSED:
-        on_closed(st, c);
+        on_closed(w, c);
         return 0;
     default:
         return 0;
@@ -389,9 +527,9 @@ static const struct lws_protocols protocols[] = {
 
 static void *service(void *arg)
 {
-    stream *st = arg;
-    while (!atomic_load(&st->stopping))
-        if (lws_service(st->context, 0) < 0)
+    worker *w = arg;
+    while (!atomic_load(&w->owner->stopping))
+        if (lws_service(w->context, 0) < 0)
             break;
     return NULL;
 }
@@ -403,20 +541,72 @@ static void log_library(int level, const char *line)
     fprintf(stderr, "bvhd: libwebsockets: %s", line);
 }
 
+/* The service threads of cfg: ws_threads, 0 = one per online core. */
+static int thread_count(const config *cfg)
+{
+    long n = cfg->ws_threads > 0 ? cfg->ws_threads : sysconf(_SC_NPROCESSORS_ONLN);
+    return n < 1 ? 1 : n > STREAM_MAX_THREADS ? STREAM_MAX_THREADS : (int)n;
+}
+
+/* Stop and free every worker (those never started or never made included). */
+static void workers_free(stream *st)
+{
+    if (st->workers == NULL)
+        return;
+    atomic_store(&st->stopping, true);
+    for (int k = 0; k < st->worker_count; k++)
+        if (st->workers[k].running)
+            lws_cancel_service(st->workers[k].context);
+    for (int k = 0; k < st->worker_count; k++)
+        if (st->workers[k].running)
+            pthread_join(st->workers[k].thread, NULL);
+    for (int k = 0; k < st->worker_count; k++) {
+        worker *w = &st->workers[k];
+        if (w->context)
+            lws_context_destroy(w->context); /* closes its connections (LWS_CALLBACK_CLOSED) */
+        for (size_t i = 0; i < w->queued; i++) { /* handed over, never adopted */
+            close(w->queue[i].fd);
+            admission_release(st->door, w->queue[i].ticket);
+        }
+        free(w->queue);
+        grid_cache_free(w->grids);
+        schedule_fini(&w->due);
+        pthread_mutex_destroy(&w->lock);
+    }
+    free(st->workers);
+    st->workers = NULL;
+}
+
 int stream_start(const config *cfg, store *clips, metrics *stats, stream **stream_out,
                  bvhd_error *err)
 {
     *stream_out = NULL;
     stream *st = calloc(1, sizeof *st);
-    grid_cache *grids = grid_cache_new((size_t)cfg->stream_cache_mb << 20, cfg->json_precision);
+    int count = thread_count(cfg);
+    worker *workers = calloc((size_t)count, sizeof *workers);
     int rc = 0, probe = -1;
-    if (st == NULL || grids == NULL) {
+    if (st == NULL || workers == NULL) {
         free(st);
-        grid_cache_free(grids);
+        free(workers);
         return bvhd_error_set(err, BVHD_E_NOMEM, 0, 0, "out of memory");
     }
-    *st = (stream){.cfg = cfg, .clips = clips, .stats = stats, .grids = grids};
+    *st = (stream){.cfg = cfg, .clips = clips, .stats = stats, .worker_count = count,
+                   .workers = workers};
     clients_init(&st->clients);
+    /* the frame cache's bound is the whole stream's: each thread has its share */
+    size_t cache_bytes = ((size_t)cfg->stream_cache_mb << 20) / (size_t)count;
+    for (int k = 0; k < count; k++) {
+        workers[k].owner = st;
+        workers[k].index = k;
+        pthread_mutex_init(&workers[k].lock, NULL);
+    }
+    for (int k = 0; k < count; k++) {
+        worker *w = &workers[k];
+        if ((w->grids = grid_cache_new(cache_bytes, cfg->json_precision)) == NULL) {
+            rc = bvhd_error_set(err, BVHD_E_NOMEM, 0, 0, "out of memory");
+            goto fail;
+        }
+    }
     lws_set_log_level(LLL_ERR, log_library);
     /* libwebsockets would only log a busy port: find out first, and say so */
     if ((probe = listen_socket(cfg->bind, cfg->ws_port, NULL, err)) < 0) {
@@ -439,36 +629,54 @@ int stream_start(const config *cfg, store *clips, metrics *stats, stream **strea
     const char *bind_address = strcmp(cfg->bind, "localhost") == 0 ? "127.0.0.1" : cfg->bind;
     info.iface = bind_address;
     info.protocols = protocols;
-    info.user = st;
     info.options = LWS_SERVER_OPTION_VALIDATE_UTF8;
     if (strchr(bind_address, ':') == NULL)
         info.options |= LWS_SERVER_OPTION_DISABLE_IPV6;
     info.retry_and_idle_policy = &st->retry;
     info.ka_time = 0;
     /* a header buffer for every connection admitted to its handshake (admission.c refuses
-     * past that, so none waits for one), held at most ws_handshake_timeout_s */
+     * past that, so none waits for one), held at most ws_handshake_timeout_s; each thread
+     * may be given all of them */
     info.max_http_header_pool2 = (unsigned int)sizes->handshakes;
     info.max_http_header_data = (unsigned short)cfg->ws_max_header_bytes;
     info.timeout_secs = info.timeout_secs_ah_idle = (unsigned int)cfg->ws_handshake_timeout_s;
     info.fd_limit_per_thread = (unsigned int)sizes->fd_limit;
-    if ((st->context = lws_create_context(&info)) == NULL) {
-        rc = bvhd_error_set(err, BVHD_E_IO, 0, 0, "cannot listen for WebSocket on %s port %d",
-                            cfg->bind, cfg->ws_port);
-        goto fail;
+    for (int k = 0; k < count; k++) {
+        worker *w = &workers[k];
+        info.user = w;
+        if (k > 0) { /* a server that only adopts what the first thread accepted */
+            info.port = CONTEXT_PORT_NO_LISTEN_SERVER;
+            info.iface = NULL;
+        }
+        if ((w->context = lws_create_context(&info)) == NULL) {
+            rc = k ? bvhd_error_set(err, BVHD_E_INTERNAL, 0, 0,
+                                    "cannot start WebSocket service thread %d", k + 1)
+                   : bvhd_error_set(err, BVHD_E_IO, 0, 0,
+                                    "cannot listen for WebSocket on %s port %d", cfg->bind,
+                                    cfg->ws_port);
+            goto fail;
+        }
+        w->vhost = lws_get_vhost_by_name(w->context, "default");
+        if (k > 0 && w->vhost == NULL) {
+            rc = bvhd_error_set(err, BVHD_E_INTERNAL, 0, 0,
+                                "cannot start WebSocket service thread %d", k + 1);
+            goto fail;
+        }
     }
-    struct lws_vhost *vhost = lws_get_vhost_by_name(st->context, "default");
-    st->port = vhost ? lws_get_vhost_listen_port(vhost) : cfg->ws_port;
-    if (pthread_create(&st->thread, NULL, service, st)) {
-        lws_context_destroy(st->context);
-        rc = bvhd_error_set(err, BVHD_E_INTERNAL, 0, 0, "cannot start the stream thread");
-        goto fail;
+    st->port = workers[0].vhost ? lws_get_vhost_listen_port(workers[0].vhost) : cfg->ws_port;
+    for (int k = 0; k < count; k++) {
+        if (pthread_create(&workers[k].thread, NULL, service, &workers[k])) {
+            rc = bvhd_error_set(err, BVHD_E_INTERNAL, 0, 0, "cannot start the stream thread");
+            goto fail;
+        }
+        workers[k].running = true;
     }
     *stream_out = st;
     return 0;
 fail:
+    workers_free(st);
     admission_free(st->door);
     clients_fini(&st->clients);
-    grid_cache_free(st->grids);
     free(st);
     return rc;
 }
@@ -482,14 +690,9 @@ void stream_stop(stream *st)
 {
     if (st == NULL)
         return;
-    atomic_store(&st->stopping, true);
-    lws_cancel_service(st->context);
-    pthread_join(st->thread, NULL);
-    lws_context_destroy(st->context); /* closes every connection (LWS_CALLBACK_CLOSED) */
+    workers_free(st); /* every thread joined, every connection closed */
     admission_free(st->door);
     clients_fini(&st->clients);
-    grid_cache_free(st->grids);
-    schedule_fini(&st->due);
     free(st);
 }
 
