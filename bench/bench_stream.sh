@@ -20,7 +20,9 @@
 # BENCH_STREAM_LEVELS (C: 500,1000,2000,3000; node: 50,100,...,3200),
 # BENCH_STREAM_FPS (60), BENCH_STREAM_THREADS (C client threads, 1),
 # BENCH_STREAM_ENGINE (C client: raw, plain sockets and epoll; or lws),
-# BENCH_STREAM_CLIENT (c or node), BENCH_STREAM_BUDGET (node: s, 75).
+# BENCH_STREAM_CLIENT (c or node), BENCH_STREAM_BUDGET (node: s, 75),
+# BENCH_STREAM_WS_THREADS (the daemon's ws_threads; unset: its default, one
+# service thread per online core).
 # About 40-80 s with the defaults.
 #
 # Needs curl; the Node client needs node and the npm package ws (npm ci).
@@ -64,6 +66,11 @@ trap 'exit 130' INT
 trap 'exit 143' TERM
 
 tmp=$(mktemp -d "${TMPDIR:-/tmp}/bench_stream.XXXXXX")
+ws_threads_line=
+if [ -n "${BENCH_STREAM_WS_THREADS:-}" ]; then
+    case $BENCH_STREAM_WS_THREADS in *[!0-9]*) die "BENCH_STREAM_WS_THREADS is not a number" ;; esac
+    ws_threads_line=$'\n  "ws_threads": '"$BENCH_STREAM_WS_THREADS,"
+fi
 cat >"$tmp/bvhd.json" <<JSON
 {
   "_comment": "bench_stream.sh: loopback, free ports, no access log, room for many stream clients",
@@ -73,7 +80,7 @@ cat >"$tmp/bvhd.json" <<JSON
   "clips_dir": "$root/clips",
   "web_dir": "$tmp",
   "access_log": false,
-  "ws_max_clients": 8000,
+  "ws_max_clients": 8000,$ws_threads_line
   "ws_max_per_address": 0
 }
 JSON
