@@ -1472,3 +1472,69 @@ describe('stream frame grid: shared frames on k / fps of clip time', () => {
     if (shown) assert.deepEqual(shown.positions, tiny.positions);
   });
 });
+
+// ws_threads 3 (more threads than this machine may have cores): the first
+// thread accepts and hands sockets to the least loaded one, so clients
+// opened together land on every thread; each has its own schedule and
+// grid cache, and they share the admission table and the counters.
+describe('stream threads: a daemon with ws_threads 3', () => {
+  const CONFIG = { ws_threads: 3, ws_max_per_address: 7 };
+  let server;
+
+  before(async () => {
+    server = await startDaemon({ config: CONFIG });
+  });
+  after(async () => {
+    closeAllClients();
+    await stopAll();
+    removeTempDirs();
+  });
+
+  test('clients on every thread get their frames; /metrics counts them all', async () => {
+    const clients = await Promise.all(Array.from({ length: 6 }, () => StreamClient.open(server.wsPort)));
+    await Promise.all(clients.map((c, i) => c.subscribe({ clip: 'walk', fps: 60, format: i % 2 ? 'binary' : 'json' })));
+    // counts, not timing (the stream tests above judge the schedule)
+    await eventually(() => clients.every((c) => c.messages.filter(isFrame).length >= 30), 10000,
+      'every client has 30 frames');
+    // paused (the ack follows any frame already written): the counters stand still
+    await Promise.all(clients.map((c) => c.request({ type: 'pause' })));
+    const text = await getMetrics(server);
+    assert.equal(metric(text, 'bvhd_websocket_clients'), 6);
+    const counters = clientCounters(text);
+    assert.equal(Object.keys(counters).length, 6, `per-client lines: ${JSON.stringify(counters)}`);
+    const sent = Object.values(counters).reduce((sum, c) => sum + c.sent, 0);
+    assert.equal(metric(text, 'bvhd_websocket_frames_sent_total'), sent);
+    const received = clients.reduce((sum, c) => sum + c.messages.filter(isFrame).length, 0);
+    assert.ok(sent >= received && sent <= received + 6, `sent ${sent}, received ${received}`);
+    // the same frame on every thread: each thread's grid encodes it alike
+    const first = clients.filter((c, i) => i % 2 === 0).map((c) => c.messages.find(isFrame));
+    assert.ok(Array.isArray(first[0].positions) && first[0].positions.length > 0);
+    for (const f of first) assert.deepEqual([f.t, f.positions], [first[0].t, first[0].positions]);
+    for (const c of clients) c.close();
+    await eventually(async () => metric(await getMetrics(server), 'bvhd_websocket_clients') === 0, 3000,
+      'bvhd_websocket_clients back to 0');
+  });
+
+  test('ws_max_per_address counts the connections of every thread', async () => {
+    const clients = [];
+    for (let i = 0; i < CONFIG.ws_max_per_address; i++) clients.push(await StreamClient.open(server.wsPort));
+    await assert.rejects(StreamClient.open(server.wsPort), 'one past ws_max_per_address was served');
+    clients.pop().close();
+    await eventually(async () => {
+      try {
+        clients.push(await StreamClient.open(server.wsPort));
+        return true;
+      } catch {
+        return false;
+      }
+    }, 3000, 'a slot freed by a close');
+    for (const c of clients) c.close();
+  });
+
+  test('the daemon stops cleanly with streaming clients on every thread', async () => {
+    const clients = await Promise.all(Array.from({ length: 6 }, () => StreamClient.open(server.wsPort)));
+    await Promise.all(clients.map((c) => c.subscribe({ clip: 'walk', fps: 60 })));
+    await sleep(300);
+    await stopCleanly(server);
+  });
+});
