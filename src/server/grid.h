@@ -17,8 +17,10 @@
  *
  * Frames keep GRID_HEADROOM bytes in front of the message, where a
  * WebSocket writer puts its header (libwebsockets' LWS_PRE, checked in
- * stream.c). One thread uses a cache and its grids and frames (the stream's
- * service thread); nothing here locks.
+ * stream.c). One thread uses a cache and its grids and frames: the stream
+ * gives each service thread a cache of its own (a frame never reaches a
+ * connection of another thread), so nothing here locks and the reference
+ * counts are plain ints.
  */
 #ifndef BVHD_SERVER_GRID_H
 #define BVHD_SERVER_GRID_H

@@ -1,7 +1,8 @@
 /* stream.h - live pose streaming over WebSocket (libwebsockets).
  *
- * The only module that includes libwebsockets.h. One service thread owns
- * every connection; each subscription schedules its own frames on the
+ * The only module that includes libwebsockets.h. ws_threads service
+ * threads (config.h) share the connections, each connection owned by one
+ * of them; each subscription schedules its own frames on the
  * monotonic clock (frame k is due at start + k / fps), so there is no
  * drift. A client that reads slowly has at most one frame waiting in bvhd
  * plus what libwebsockets holds of a partly sent one: a newer frame
@@ -19,7 +20,7 @@
 
 typedef struct stream stream;
 
-/* Listen on cfg->bind, cfg->ws_port and start the service thread. The
+/* Listen on cfg->bind, cfg->ws_port and start the service threads. The
  * config, store and metrics must outlive the stream. */
 int stream_start(const config *cfg, store *clips, metrics *stats, stream **stream_out,
                  bvhd_error *err);
@@ -27,7 +28,7 @@ int stream_start(const config *cfg, store *clips, metrics *stats, stream **strea
 /* The port actually bound. */
 int stream_port(const stream *s);
 
-/* Close every connection and stop the thread. */
+/* Close every connection and stop the threads. */
 void stream_stop(stream *s);
 
 /* Per-client counters in Prometheus text format (a new string; caller
