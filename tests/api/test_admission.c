@@ -1,7 +1,8 @@
 /* test_admission.c - who may connect to the stream port (server/admission.c),
  * without libwebsockets: the cap per address (IPv4, IPv6 /64, IPv4-mapped
  * IPv6 as IPv4), the cap on handshakes, the 503 written to a refused
- * socket, tickets given back, and an unclaimed ticket released. */
+ * socket, tickets given back, an unclaimed ticket released, and one table
+ * shared by the accepting thread and the threads that own connections. */
 #include <setjmp.h>
 #include <stdarg.h>
 #include <stddef.h>
@@ -10,6 +11,8 @@
 #include <cmocka.h>
 
 #include <arpa/inet.h>
+#include <pthread.h>
+#include <stdbool.h>
 #include <netinet/in.h>
 #include <string.h>
 #include <sys/socket.h>
@@ -137,12 +140,108 @@ static void test_unclaimed_and_sizes(void **state)
     admission_free(a); /* LeakSanitizer checks the unclaimed ticket went */
 }
 
+/* ---- one table, several threads (the stream's ws_threads) -------------- */
+
+enum { SHARED_ROUNDS = 20000, SHARED_OWNERS = 3, SHARED_IN_FLIGHT = 32 };
+
+/* Tickets handed from the accepting thread to the owners. */
+typedef struct {
+    pthread_mutex_t lock;
+    pthread_cond_t changed;
+    admission_ticket *ring[SHARED_IN_FLIGHT];
+    int head, count;
+    bool done;
+    admission *table;
+} handover;
+
+static void *owner(void *arg)
+{
+    handover *h = arg;
+    for (;;) {
+        pthread_mutex_lock(&h->lock);
+        while (h->count == 0 && !h->done)
+            pthread_cond_wait(&h->changed, &h->lock);
+        if (h->count == 0) {
+            pthread_mutex_unlock(&h->lock);
+            return NULL;
+        }
+        admission_ticket *t = h->ring[h->head];
+        h->head = (h->head + 1) % SHARED_IN_FLIGHT;
+        h->count--;
+        pthread_cond_broadcast(&h->changed);
+        pthread_mutex_unlock(&h->lock);
+        admission_established(h->table, t); /* on the owner's thread, as stream.c does */
+        (void)admission_handshaking(h->table);
+        admission_release(h->table, t);
+    }
+}
+
+static void test_shared_by_threads(void **state)
+{
+    (void)state;
+    /* at most SHARED_IN_FLIGHT open at once: with the counts kept right, the
+     * per-address cap of SHARED_IN_FLIGHT + 1 never refuses */
+    admission *a = table(100000, 100000, SHARED_IN_FLIGHT + 1);
+    handover h = {.table = a};
+    pthread_mutex_init(&h.lock, NULL);
+    pthread_cond_init(&h.changed, NULL);
+    pthread_t owners[SHARED_OWNERS];
+    for (int i = 0; i < SHARED_OWNERS; i++)
+        assert_int_equal(pthread_create(&owners[i], NULL, owner, &h), 0);
+    int pair[2];
+    assert_int_equal(socketpair(AF_UNIX, SOCK_STREAM, 0, pair), 0);
+    const char *peers[] = {"10.0.0.1", "10.0.0.2", "2001:db8::1", "10.0.0.3"};
+    int refused = 0;
+    for (int i = 0; i < SHARED_ROUNDS; i++) {
+        struct sockaddr_storage peer = address(peers[i % 4]);
+        pthread_mutex_lock(&h.lock);
+        while (h.count == SHARED_IN_FLIGHT)
+            pthread_cond_wait(&h.changed, &h.lock);
+        pthread_mutex_unlock(&h.lock);
+        /* the accepting thread: admit and claim, while owners release */
+        if (admission_admit(a, (struct sockaddr *)&peer, pair[0])) {
+            refused++;
+            continue;
+        }
+        admission_ticket *t = admission_claim(a);
+        assert_non_null(t);
+        pthread_mutex_lock(&h.lock);
+        h.ring[(h.head + h.count) % SHARED_IN_FLIGHT] = t;
+        h.count++;
+        pthread_cond_broadcast(&h.changed);
+        pthread_mutex_unlock(&h.lock);
+    }
+    pthread_mutex_lock(&h.lock);
+    h.done = true;
+    pthread_cond_broadcast(&h.changed);
+    pthread_mutex_unlock(&h.lock);
+    for (int i = 0; i < SHARED_OWNERS; i++)
+        pthread_join(owners[i], NULL);
+    assert_int_equal(refused, 0);
+    assert_int_equal(admission_handshaking(a), 0);
+    /* every address back at zero: the cap admits a full set again */
+    admission_ticket *t[SHARED_IN_FLIGHT + 1];
+    for (int i = 0; i <= SHARED_IN_FLIGHT; i++) {
+        struct sockaddr_storage peer = address("10.0.0.1");
+        assert_int_equal(admission_admit(a, (struct sockaddr *)&peer, pair[0]), 0);
+        t[i] = admission_claim(a);
+    }
+    for (int i = 0; i <= SHARED_IN_FLIGHT; i++)
+        admission_release(a, t[i]);
+    close(pair[0]);
+    close(pair[1]);
+    pthread_cond_destroy(&h.changed);
+    pthread_mutex_destroy(&h.lock);
+    admission_free(a);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_per_address),
         cmocka_unit_test(test_handshakes),
         cmocka_unit_test(test_unclaimed_and_sizes),
+        cmocka_unit_test(test_shared_by_threads),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
