@@ -432,29 +432,33 @@ static bool hand_off(stream *st, int fd)
     return true;
 }
 
-/* On a thread woken by lws_cancel_service(): adopt what was handed to it. */
+/* On a thread woken by lws_cancel_service(): adopt what was handed to it
+ * (the whole queue at once; while stopping, close it instead). */
 static void adopt_queued(worker *w)
 {
-    while (!atomic_load(&w->owner->stopping)) { /* stopping: stream_stop closes the rest */
-        pthread_mutex_lock(&w->lock);
-        handoff next = {-1, NULL};
-        if (w->queued) {
-            next = w->queue[0];
-            memmove(w->queue, w->queue + 1, --w->queued * sizeof *w->queue);
+    pthread_mutex_lock(&w->lock);
+    handoff *taken = w->queue;
+    size_t count = w->queued;
+    w->queue = NULL;
+    w->queued = w->queue_capacity = 0;
+    pthread_mutex_unlock(&w->lock);
+    for (size_t i = 0; i < count; i++) {
+        if (atomic_load(&w->owner->stopping)) {
+            close(taken[i].fd);
+            admission_release(w->owner->door, taken[i].ticket);
+            atomic_fetch_sub(&w->load, 1);
+            continue;
         }
-        pthread_mutex_unlock(&w->lock);
-        if (next.fd < 0)
-            return;
         /* LWS_CALLBACK_SERVER_NEW_CLIENT_INSTANTIATED takes the ticket */
-        w->adopting = next.ticket;
-        struct lws *wsi = lws_adopt_socket_vhost(w->vhost, next.fd); /* closes it on failure */
+        w->adopting = taken[i].ticket;
+        lws_adopt_socket_vhost(w->vhost, taken[i].fd); /* closes the socket on failure */
         if (w->adopting) { /* never instantiated */
             admission_release(w->owner->door, w->adopting);
             w->adopting = NULL;
             atomic_fetch_sub(&w->load, 1);
         }
-        (void)wsi;
     }
+    free(taken);
 }
 
 static int on_event(struct lws *wsi, enum lws_callback_reasons reason, void *user, void *in,
@@ -477,7 +481,8 @@ static int on_event(struct lws *wsi, enum lws_callback_reasons reason, void *use
         if (w->adopting) { /* handed to this thread */
             ticket = w->adopting;
             w->adopting = NULL;
-        } else if ((ticket = admission_claim(st->door)) != NULL) {
+        } else if (w->index == 0 && (ticket = admission_claim(st->door)) != NULL) {
+            /* accepted here (only the first thread listens and claims) */
             atomic_fetch_add(&w->load, 1);
         }
         lws_set_opaque_user_data(wsi, ticket);
