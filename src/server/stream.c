@@ -477,7 +477,7 @@ static int on_event(struct lws *wsi, enum lws_callback_reasons reason, void *use
         return hand_off(st, peer->accept_fd) ? 1 : 0; /* 1: lws closes the original */
     }
     case LWS_CALLBACK_SERVER_NEW_CLIENT_INSTANTIATED: { /* the wsi of the one just admitted */
-        admission_ticket *ticket;
+        admission_ticket *ticket = NULL;
         if (w->adopting) { /* handed to this thread */
             ticket = w->adopting;
             w->adopting = NULL;
