@@ -127,7 +127,7 @@ static void fk_f32_plan(const bvh_clip *clip, fk_f32_joint *plan)
 #include <immintrin.h>
 
 #define KW 8
-#define KTARGET __attribute__((target("avx2,fma")))
+#define KTARGET __attribute__((target("avx2,fma,prfchw")))
 #define KNAME(x) x##_avx2
 #define KFMA(a, b, c) ((vf_avx2)_mm256_fmadd_ps((__m256)(a), (__m256)(b), (__m256)(c)))
 #include "fk_f32_kernel.h"
@@ -137,7 +137,7 @@ static void fk_f32_plan(const bvh_clip *clip, fk_f32_joint *plan)
 #undef KFMA
 
 #define KW 16
-#define KTARGET __attribute__((target("avx512f,fma")))
+#define KTARGET __attribute__((target("avx512f,fma,prfchw")))
 #define KNAME(x) x##_avx512
 #define KFMA(a, b, c) ((vf_avx512)_mm512_fmadd_ps((__m512)(a), (__m512)(b), (__m512)(c)))
 #include "fk_f32_kernel.h"

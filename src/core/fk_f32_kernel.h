@@ -20,7 +20,10 @@
  *      instead of 16, then Q_i = Q_parent · R_i and P_i = P_parent + Q_parent
  *      · L_i from the parent's slot on the depth stack;
  *   3. the joint's position (and, when asked, orientation) goes to each
- *      frame's row by a 4 x KW transpose and one 16-byte store per frame.
+ *      frame's row by a 4 x KW transpose and one 16-byte store per frame;
+ *      the output rows of the next block are prefetched for writing as the
+ *      joints go (without it, about a third of the time went to the stores'
+ *      misses on clips whose output outgrows L2).
  * Returns nonzero when a lane's angle is outside the polynomial's range
  * (|a| >= FK_F32_ANGLE_LIMIT or NaN): the caller redoes that block.
  */
@@ -48,48 +51,86 @@ static inline KTARGET VF KNAME(load)(const float *at)
     return value;
 }
 
-/* The 8x8 transpose of rows[0..7] (8 floats each) into cols[0..7]. */
-static inline KTARGET void KNAME(transpose8)(const __m256 rows[8], __m256 cols[8])
+/* The 4 x 4 transpose inside each 128-bit lane: lane m of out[a] is
+ * [r[0], r[1], r[2], r[3]]'s element a of lane m (8 shuffles). */
+static inline KTARGET void KNAME(transpose4)(const VF r[4], VF out[4])
 {
-    __m256 t[8], u[8];
-    for (int h = 0; h < 8; h += 4) {
-        t[h + 0] = _mm256_unpacklo_ps(rows[h + 0], rows[h + 1]);
-        t[h + 1] = _mm256_unpackhi_ps(rows[h + 0], rows[h + 1]);
-        t[h + 2] = _mm256_unpacklo_ps(rows[h + 2], rows[h + 3]);
-        t[h + 3] = _mm256_unpackhi_ps(rows[h + 2], rows[h + 3]);
-        u[h + 0] = _mm256_shuffle_ps(t[h + 0], t[h + 2], 0x44); /* columns 0 and 4 */
-        u[h + 1] = _mm256_shuffle_ps(t[h + 0], t[h + 2], 0xEE); /* 1 and 5 */
-        u[h + 2] = _mm256_shuffle_ps(t[h + 1], t[h + 3], 0x44); /* 2 and 6 */
-        u[h + 3] = _mm256_shuffle_ps(t[h + 1], t[h + 3], 0xEE); /* 3 and 7 */
-    }
-    for (int k = 0; k < 4; k++) {
-        cols[k] = _mm256_permute2f128_ps(u[k], u[k + 4], 0x20);
-        cols[k + 4] = _mm256_permute2f128_ps(u[k], u[k + 4], 0x31);
-    }
+#if KW == 16
+    __m512 t0 = _mm512_unpacklo_ps((__m512)r[0], (__m512)r[1]); /* r0.0 r1.0 r0.1 r1.1 */
+    __m512 t1 = _mm512_unpackhi_ps((__m512)r[0], (__m512)r[1]); /* r0.2 r1.2 r0.3 r1.3 */
+    __m512 t2 = _mm512_unpacklo_ps((__m512)r[2], (__m512)r[3]);
+    __m512 t3 = _mm512_unpackhi_ps((__m512)r[2], (__m512)r[3]);
+    out[0] = (VF)_mm512_shuffle_ps(t0, t2, 0x44);
+    out[1] = (VF)_mm512_shuffle_ps(t0, t2, 0xEE);
+    out[2] = (VF)_mm512_shuffle_ps(t1, t3, 0x44);
+    out[3] = (VF)_mm512_shuffle_ps(t1, t3, 0xEE);
+#else
+    __m256 t0 = _mm256_unpacklo_ps((__m256)r[0], (__m256)r[1]);
+    __m256 t1 = _mm256_unpackhi_ps((__m256)r[0], (__m256)r[1]);
+    __m256 t2 = _mm256_unpacklo_ps((__m256)r[2], (__m256)r[3]);
+    __m256 t3 = _mm256_unpackhi_ps((__m256)r[2], (__m256)r[3]);
+    out[0] = (VF)_mm256_shuffle_ps(t0, t2, 0x44);
+    out[1] = (VF)_mm256_shuffle_ps(t0, t2, 0xEE);
+    out[2] = (VF)_mm256_shuffle_ps(t1, t3, 0x44);
+    out[3] = (VF)_mm256_shuffle_ps(t1, t3, 0xEE);
+#endif
 }
 
 /* The block's MOTION values as float32, channel-major: lanes[c·KW + i] is
- * channel c of frame i (rows[i]). 8x8 tiles through registers, the last
- * channel_count mod 8 channels one by one. */
+ * channel c of frame i (rows[i]), for c below channels rounded up to 8 (the
+ * rows past the last channel hold zeros). Per 8 channels: each frame's 8
+ * doubles to 8 floats in `part` (a masked load for the last, short group:
+ * masked-off lanes neither load nor fault), then per 4 channels one vector
+ * per 4 frames k, 4 + k, ... built by 128-bit loads (the inserts from memory
+ * take no shuffle) and a 4 x 4 transpose inside each 128-bit lane (8
+ * shuffles per 4 channels of KW frames). */
 static inline KTARGET void KNAME(load_lanes)(const double *const rows[KW], size_t channels,
                                              float *lanes)
 {
-    size_t c = 0;
-    for (; c + 8 <= channels; c += 8)
-        for (int g = 0; g < KW; g += 8) {
-            __m256 in[8], out[8];
-            for (int i = 0; i < 8; i++) {
-                __m128 lo = _mm256_cvtpd_ps(_mm256_loadu_pd(rows[g + i] + c));
-                __m128 hi = _mm256_cvtpd_ps(_mm256_loadu_pd(rows[g + i] + c + 4));
-                in[i] = _mm256_insertf128_ps(_mm256_castps128_ps256(lo), hi, 1);
-            }
-            KNAME(transpose8)(in, out);
-            for (int k = 0; k < 8; k++)
-                _mm256_storeu_ps(lanes + (c + (size_t)k) * KW + g, out[k]);
-        }
-    for (; c < channels; c++)
+    float part[KW][8];
+    for (size_t c = 0; c < channels; c += 8) {
+        size_t left = channels - c < 8 ? channels - c : 8;
+#if KW == 16
+        __mmask8 mask = (__mmask8)((1u << left) - 1u);
         for (int i = 0; i < KW; i++)
-            lanes[c * KW + (size_t)i] = (float)rows[i][c];
+            _mm256_storeu_ps(part[i], _mm512_cvtpd_ps(_mm512_maskz_loadu_pd(mask, rows[i] + c)));
+#else
+        const int64_t ramp[8] = {0, 1, 2, 3, 4, 5, 6, 7};
+        __m256i index_lo = _mm256_loadu_si256((const __m256i *)ramp);
+        __m256i index_hi = _mm256_loadu_si256((const __m256i *)(ramp + 4));
+        __m256i limit = _mm256_set1_epi64x((long long)left);
+        __m256i mask_lo = _mm256_cmpgt_epi64(limit, index_lo);
+        __m256i mask_hi = _mm256_cmpgt_epi64(limit, index_hi);
+        for (int i = 0; i < KW; i++) {
+            __m128 lo = _mm256_cvtpd_ps(_mm256_maskload_pd(rows[i] + c, mask_lo));
+            __m128 hi = _mm256_cvtpd_ps(_mm256_maskload_pd(rows[i] + c + 4, mask_hi));
+            _mm_storeu_ps(part[i], lo);
+            _mm_storeu_ps(part[i] + 4, hi);
+        }
+#endif
+        _Pragma("GCC unroll 2")
+        for (int h = 0; h < 8; h += 4) {
+            VF r[4];
+            _Pragma("GCC unroll 4")
+            for (int k = 0; k < 4; k++) {
+#if KW == 16
+                __m512 v = _mm512_castps128_ps512(_mm_loadu_ps(part[k] + h));
+                v = _mm512_insertf32x4(v, _mm_loadu_ps(part[4 + k] + h), 1);
+                v = _mm512_insertf32x4(v, _mm_loadu_ps(part[8 + k] + h), 2);
+                r[k] = (VF)_mm512_insertf32x4(v, _mm_loadu_ps(part[12 + k] + h), 3);
+#else
+                __m256 v = _mm256_castps128_ps256(_mm_loadu_ps(part[k] + h));
+                r[k] = (VF)_mm256_insertf128_ps(v, _mm_loadu_ps(part[4 + k] + h), 1);
+#endif
+            }
+            /* lane m of r[k] is frame 4m + k's channels c + h ... c + h + 3 */
+            VF out[4];
+            KNAME(transpose4)(r, out);
+            _Pragma("GCC unroll 4")
+            for (int a = 0; a < 4; a++)
+                memcpy(lanes + (c + (size_t)h + (size_t)a) * KW, &out[a], sizeof out[a]);
+        }
+    }
 }
 
 /* One frame's 4 floats of a transposed group: all 4 at `at`, or (three)
@@ -105,12 +146,12 @@ static inline KTARGET void KNAME(put)(float *at, __m128 v, int three)
     }
 }
 
-/* Frame i's [a_i, b_i, c_i, d_i] to out[i] + column, every frame of the
+/* Frame i's [a_i, b_i, c_i, d_i] to out + i x stride, every frame of the
  * block. A position's three coordinates pass c twice: the fourth float is
  * overwritten by the next joint's x (joints go in order), except for the
  * last joint (three), which stores only 3. */
-static inline KTARGET void KNAME(store4)(VF a, VF b, VF c, VF d, float *const out[KW],
-                                         size_t column, int three)
+static inline KTARGET void KNAME(store4)(VF a, VF b, VF c, VF d, float *out, size_t stride,
+                                         int three)
 {
 #if KW == 16
     __m512 t0 = _mm512_unpacklo_ps((__m512)a, (__m512)b);
@@ -122,10 +163,10 @@ static inline KTARGET void KNAME(store4)(VF a, VF b, VF c, VF d, float *const ou
                    _mm512_shuffle_ps(t1, t3, 0x44), _mm512_shuffle_ps(t1, t3, 0xEE)};
     _Pragma("GCC unroll 4")
     for (int m = 0; m < 4; m++) {
-        KNAME(put)(out[m] + column, _mm512_castps512_ps128(u[m]), three);
-        KNAME(put)(out[4 + m] + column, _mm512_extractf32x4_ps(u[m], 1), three);
-        KNAME(put)(out[8 + m] + column, _mm512_extractf32x4_ps(u[m], 2), three);
-        KNAME(put)(out[12 + m] + column, _mm512_extractf32x4_ps(u[m], 3), three);
+        KNAME(put)(out + (size_t)m * stride, _mm512_castps512_ps128(u[m]), three);
+        KNAME(put)(out + (size_t)(4 + m) * stride, _mm512_extractf32x4_ps(u[m], 1), three);
+        KNAME(put)(out + (size_t)(8 + m) * stride, _mm512_extractf32x4_ps(u[m], 2), three);
+        KNAME(put)(out + (size_t)(12 + m) * stride, _mm512_extractf32x4_ps(u[m], 3), three);
     }
 #else
     __m256 t0 = _mm256_unpacklo_ps((__m256)a, (__m256)b);
@@ -136,8 +177,8 @@ static inline KTARGET void KNAME(store4)(VF a, VF b, VF c, VF d, float *const ou
                    _mm256_shuffle_ps(t1, t3, 0x44), _mm256_shuffle_ps(t1, t3, 0xEE)};
     _Pragma("GCC unroll 4")
     for (int m = 0; m < 4; m++) {
-        KNAME(put)(out[m] + column, _mm256_castps256_ps128(u[m]), three);
-        KNAME(put)(out[4 + m] + column, _mm256_extractf128_ps(u[m], 1), three);
+        KNAME(put)(out + (size_t)m * stride, _mm256_castps256_ps128(u[m]), three);
+        KNAME(put)(out + (size_t)(4 + m) * stride, _mm256_extractf128_ps(u[m], 1), three);
     }
 #endif
 }
@@ -216,11 +257,13 @@ static inline KTARGET void KNAME(rot3)(VF r[4], int a, int b, int c, const VF s[
     KROT3_CASE(a, b, 0) KROT3_CASE(a, b, 1) KROT3_CASE(a, b, 2)
 
 /* One block of KW frames: `lanes` holds the block's channels (row c = the
- * KW frames' values of channel c), out_p[i] / out_q[i] frame i's rows
- * (out_q NULL: orientations are not written). Returns nonzero when a lane
- * needs the scalar path. */
+ * KW frames' values of channel c), out_p / out_q the first frame's rows, the
+ * others following at joint_count x 3 / x 4 floats (out_q NULL: orientations
+ * are not written); next_p / next_q (or NULL) the next block's, prefetched
+ * for writing. Returns nonzero when a lane needs the scalar path. */
 static KTARGET int KNAME(block)(const fk_f32_joint *plan, int joint_count, const float *lanes,
-                                float *const out_p[KW], float *const out_q[KW])
+                                float *out_p, float *out_q, const float *next_p,
+                                const float *next_q)
 {
     KNAME(state) stack[FK_BLOCK_MAX_DEPTH];
     VI bad = {0};
@@ -291,13 +334,24 @@ static KTARGET int KNAME(block)(const fk_f32_joint *plan, int joint_count, const
                 self->q[3] = KFMA(q[3], r[3], -KFMA(q[0], r[0], KFMA(q[1], r[1], q[2] * r[2])));
             }
         }
-        /* 3. to the frames' rows */
+        /* 3. to the frames' rows; the next block's rows are fetched for writing
+         * meanwhile, a joint's share at a time */
+        if (next_p) {
+            const char *at = (const char *)next_p + (size_t)j * KW * 3 * sizeof(float);
+            for (size_t o = 0; o < KW * 3 * sizeof(float); o += 64)
+                __builtin_prefetch(at + o, 1, 3);
+        }
+        if (next_q) {
+            const char *at = (const char *)next_q + (size_t)j * KW * 4 * sizeof(float);
+            for (size_t o = 0; o < KW * 4 * sizeof(float); o += 64)
+                __builtin_prefetch(at + o, 1, 3);
+        }
         if (j == joint_count - 1)
-            KNAME(store4)(self->p[0], self->p[1], self->p[2], self->p[2], out_p, 3 * (size_t)j, 1);
+            KNAME(store4)(self->p[0], self->p[1], self->p[2], self->p[2], out_p + 3 * (size_t)j, 3 * (size_t)joint_count, 1);
         else
-            KNAME(store4)(self->p[0], self->p[1], self->p[2], self->p[2], out_p, 3 * (size_t)j, 0);
+            KNAME(store4)(self->p[0], self->p[1], self->p[2], self->p[2], out_p + 3 * (size_t)j, 3 * (size_t)joint_count, 0);
         if (orientations)
-            KNAME(store4)(self->q[0], self->q[1], self->q[2], self->q[3], out_q, 4 * (size_t)j, 0);
+            KNAME(store4)(self->q[0], self->q[1], self->q[2], self->q[3], out_q + 4 * (size_t)j, 4 * (size_t)joint_count, 0);
     }
     int any = 0;
     for (int i = 0; i < KW; i++)
@@ -314,16 +368,16 @@ static KTARGET void KNAME(frames)(const bvh_clip *clip, const fk_f32_joint *plan
     size_t joints = (size_t)clip->joint_count, channels = (size_t)clip->channel_count;
     float lanes[FK_F32_MAX_CHANNELS * KW];
     for (int k = 0; k + KW <= count; k += KW) {
-        float *out_p[KW], *out_q[KW];
+        float *out_p = positions + (size_t)k * joints * 3;
+        float *out_q = orientations ? orientations + (size_t)k * joints * 4 : NULL;
+        int more = k + 2 * KW <= count;
         const double *rows[KW];
-        for (int i = 0; i < KW; i++) {
+        for (int i = 0; i < KW; i++)
             rows[i] = clip->motion + ((size_t)first + (size_t)(k + i) * (size_t)step) * channels;
-            out_p[i] = positions + (size_t)(k + i) * joints * 3;
-            out_q[i] = orientations ? orientations + (size_t)(k + i) * joints * 4 : NULL;
-        }
         KNAME(load_lanes)(rows, channels, lanes);
-        if (KNAME(block)(plan, clip->joint_count, lanes, out_p, orientations ? out_q : NULL))
-            fk_f32_scalar(clip, first + k * step, KW, step, out_p[0], out_q[0]);
+        if (KNAME(block)(plan, clip->joint_count, lanes, out_p, out_q, more ? out_p + KW * joints * 3 : NULL,
+                           more && out_q ? out_q + KW * joints * 4 : NULL))
+            fk_f32_scalar(clip, first + k * step, KW, step, out_p, out_q);
     }
 }
 
