@@ -741,6 +741,47 @@ static void test_f32_angles_of_many_turns(void **state)
     bvh_clip_free(clip);
 }
 
+/* Every channel count from 6 to 17 (each remainder modulo 8: the vector
+ * paths read a block's rows 8 channels at a time, the last group masked),
+ * 40 frames (whole blocks and a tail on either width): a 6-channel root and
+ * a chain of 1-channel joints, angles of a few turns either way (the root
+ * moves within its height: the bar is relative to the height). */
+static void test_f32_every_channel_count(void **state)
+{
+    (void)state;
+    static const char *const axes[3] = {"Zrotation", "Xrotation", "Yrotation"};
+    double worst = 0.0;
+    for (int extra = 0; extra <= 11; extra++) {
+        char text[16384];
+        int at = snprintf(text, sizeof text,
+                          "HIERARCHY\nROOT R\n{\n  OFFSET 0 0 0\n  CHANNELS 6 Xposition "
+                          "Yposition Zposition Yrotation Xrotation Zrotation\n");
+        for (int j = 0; j < extra; j++)
+            at += snprintf(text + at, sizeof text - (size_t)at,
+                           "JOINT J%d\n{\n  OFFSET %g %g 0.5\n  CHANNELS 1 %s\n", j,
+                           1.0 + 0.25 * j, 0.5 * (j % 3), axes[j % 3]);
+        at += snprintf(text + at, sizeof text - (size_t)at, "End Site\n{\n  OFFSET 0 1 0\n}\n");
+        for (int j = 0; j <= extra; j++)
+            at += snprintf(text + at, sizeof text - (size_t)at, "}\n");
+        at += snprintf(text + at, sizeof text - (size_t)at, "MOTION\nFrames: 40\nFrame Time: 0.1\n");
+        unsigned seed = 12345u + (unsigned)extra;
+        for (int f = 0; f < 40; f++) {
+            for (int c = 0; c < 6 + extra; c++) {
+                seed = seed * 1103515245u + 12345u;
+                double value = (double)(seed >> 8) / (double)(1u << 24) * 1400.0 - 700.0;
+                at += snprintf(text + at, sizeof text - (size_t)at, "%s%.4f", c ? " " : "",
+                               c < 3 ? value / 700.0 : value);
+            }
+            at += snprintf(text + at, sizeof text - (size_t)at, "\n");
+        }
+        assert_true(at < (int)sizeof text);
+        bvh_clip *clip = support_parse_text(text);
+        assert_int_equal(clip->channel_count, 6 + extra);
+        assert_int_equal(check_f32_accuracy(clip, "channel counts", &worst), 0);
+        bvh_clip_free(clip);
+    }
+}
+
 /* A chain 70 joints deep is refused (BVHD_E_ARGUMENT, nothing written);
  * fk_frames takes it. */
 static void test_f32_refuses_deep_skeletons(void **state)
@@ -786,6 +827,7 @@ int main(void)
         cmocka_unit_test(test_angles_of_many_turns),
         cmocka_unit_test(test_f32_accuracy_on_shared_corpus),
         cmocka_unit_test(test_f32_angles_of_many_turns),
+        cmocka_unit_test(test_f32_every_channel_count),
         cmocka_unit_test(test_f32_refuses_deep_skeletons),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
