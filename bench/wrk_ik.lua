@@ -1,6 +1,6 @@
 -- wrk_ik.lua - wrk script for bench/bench_http.sh: POST /ik with one body.
 --
---   wrk -s bench/wrk_ik.lua URL -- BODY
+--   wrk -s bench/wrk_ik.lua URL -- BODY     (the request goes to /ik on URL's host)
 --
 -- BODY is the JSON request object (clip, frame, start, end, target); every
 -- request of every connection sends the same bytes. The script sets wrk's
@@ -17,6 +17,7 @@ function init(args)
         os.exit(2)
     end
     wrk.method = "POST"
+    wrk.path = "/ik" -- whatever path the URL has (soak.sh and the soak test pass the root)
     wrk.body = body
     wrk.headers["Content-Type"] = "application/json"
 end
