@@ -2,6 +2,14 @@
  *
  * A chained hash table on (owner, generation, frame) and a doubly linked
  * list from most to least recently used, both under one mutex.
+ *
+ * Evicted texts go back to malloc, but the holes they leave among live
+ * texts of other sizes (clips differ in joints, the HTTP threads allocate
+ * from their own arenas) stay resident. So each time half the limit's
+ * worth of texts has been evicted, the cache asks glibc to give the free
+ * pages back (malloc_trim, outside the lock): a walk over every frame of the
+ * 23 shared clips at frame_cache_mb 2 ends about 0.27 MB lower (2.43-2.55
+ * MB above the loaded daemon instead of 2.74-2.78, three runs each).
  */
 #include "server/frame_cache.h"
 
@@ -10,6 +18,9 @@
 #include <stdint.h>
 #include <stdlib.h>
 #include <string.h>
+#ifdef __GLIBC__ /* defined by the headers above */
+#include <malloc.h>
+#endif
 
 /* ---- texts ------------------------------------------------------------- */
 
@@ -73,6 +84,7 @@ struct frame_cache {
     size_t bucket_count;             /* a power of two, or 0 */
     node *newest, *oldest;
     frame_cache_stats stats;
+    size_t evicted_since_trim;       /* bytes (cost) evicted since the last malloc_trim */
 };
 
 size_t frame_cache_cost(size_t length)
@@ -168,6 +180,7 @@ static void remove_node(frame_cache *cache, node *n)
 static void evict_to(frame_cache *cache, size_t limit)
 {
     while (cache->oldest && cache->stats.bytes > limit) {
+        cache->evicted_since_trim += cache->oldest->cost;
         remove_node(cache, cache->oldest);
         cache->stats.evictions++;
     }
@@ -250,8 +263,17 @@ frame_text *frame_cache_put(frame_cache *cache, const void *owner, unsigned long
         }
     }
     frame_text_retain(result);
+    bool trim = cache->evicted_since_trim >= cache->stats.limit_bytes / 2;
+    if (trim)
+        cache->evicted_since_trim = 0;
     pthread_mutex_unlock(&cache->lock);
     free(fresh);
+#ifdef __GLIBC__
+    if (trim)
+        malloc_trim(0); /* the holes evictions left (see the top of the file) */
+#else
+    (void)trim;
+#endif
     return result;
 }
 
