@@ -192,6 +192,14 @@ mkdir -p "$tmp/www" "$tmp/nginx"
 head -c "$frame_bytes" "$tmp/frame0.json" >"$tmp/www/frame.json"
 chmod 644 "$tmp/www/frame.json"
 [ "$(wc -c <"$tmp/www/frame.json")" -eq "$frame_bytes" ] || die "static file size mismatch"
+# and every frame of the clip at bvhd's own path, for the cycling comparison: nginx serves
+# the same bytes under the same URLs, driven by the same wrk script as bvhd
+mkdir -p "$tmp/www/clips/$clip_id/frames"
+for n in $(seq 0 $((frame_count - 1))); do
+    curl_get -o "$tmp/www/clips/$clip_id/frames/$n" "$bvhd_url/clips/$clip_id/frames/$n" ||
+        die "GET /clips/$clip_id/frames/$n failed"
+done
+chmod -R a+rX "$tmp/www"
 
 nginx_build=$("$nginx_bin" -V 2>&1 || true)
 temp_paths="client_body_temp_path $tmp/nginx/body;"
@@ -221,7 +229,7 @@ http {
     # The fastest settings measured here for a 2 KB file: one writev of
     # header and body (sendfile adds a syscall) and no open/fstat per request.
     sendfile off;
-    open_file_cache max=16 inactive=60s;
+    open_file_cache max=$((frame_count + 16)) inactive=60s;
     open_file_cache_valid 60s;
     keepalive_timeout 30s;
     keepalive_requests 1000000; # like bvhd: no forced reconnects during a run
@@ -283,7 +291,7 @@ EOF
 # req/s), as bench_core keeps its best timing; the worst/best ratio of the
 # rounds shows how much the machine moved meanwhile.
 
-targets=(nginx frame-fixed frame-cycle ik)
+targets=(nginx frame-fixed nginx-cycle frame-cycle ik)
 
 # wrk_target NAME SECONDS [wrk options...]: one wrk run against target NAME
 wrk_target() {
@@ -292,6 +300,7 @@ wrk_target() {
     local common=(-t"$wrk_threads" -c"$connections" -d"${seconds}s" "$@")
     case $name in
     nginx) wrk "${common[@]}" "$nginx_url/frame.json" ;;
+    nginx-cycle) wrk "${common[@]}" -s "$tmp/wrk_frames.lua" "$nginx_url/" -- "$clip_id" "$frame_count" ;;
     frame-fixed) wrk "${common[@]}" "$bvhd_url/clips/$clip_id/frames/0" ;;
     frame-cycle) wrk "${common[@]}" -s "$tmp/wrk_frames.lua" "$bvhd_url/" -- "$clip_id" "$frame_count" ;;
     ik) wrk "${common[@]}" -s "$bench_dir/wrk_ik.lua" "$bvhd_url/ik" -- "$ik_body" ;;
@@ -368,8 +377,8 @@ awk -v load_after="$(cut -d' ' -f1-3 /proc/loadavg 2>/dev/null || echo '?')" -v 
                    ms(p50[n]), ms(p90[n]), ms(p99[n]), bad[n], ratio
         }
         printf "\nratios of req/s (best round of each):\n"
-        printf "  bvhd-frame / nginx = %.2f (fixed frame 0), %.2f (cycling over frames)\n",
-               best["frame-fixed"] / nginx, best["frame-cycle"] / nginx
+        printf "  bvhd-frame / nginx = %.2f (fixed frame 0), %.2f (cycling over frames, against nginx cycling)\n",
+               best["frame-fixed"] / nginx, best["frame-cycle"] / best["nginx-cycle"]
         printf "  bvhd-ik    / nginx = %.2f\n", best["ik"] / nginx
         printf "  bvhd-ik    / bvhd-frame = %.2f (fixed frame 0)\n", best["ik"] / best["frame-fixed"]
         printf "noise: spread = worst / best round of %d; load average after %s\n", rounds, load_after
@@ -391,17 +400,20 @@ awk -v rounds="$rounds" '
     }
     { rps[$1, $2] = $3; bad += $7 }
     END {
-        split("nginx frame-fixed frame-cycle ik", names, " ")
+        # frame-cycle is judged against nginx cycling over the same files with the same
+        # script (each wrk request then costs the client the same Lua call on both sides)
+        split("nginx frame-fixed frame-cycle ik nginx-cycle", names, " ")
+        split("nginx nginx nginx-cycle nginx nginx", peer, " ")
         line = "SUMMARY http rounds=" rounds
-        for (k = 1; k <= 4; k++) {
+        for (k = 1; k <= 5; k++) {
             list = ""; ratios = ""
             for (r = 1; r <= rounds; r++) {
                 list = list " " rps[names[k], r]
-                ratios = ratios " " rps[names[k], r] / rps["nginx", r]
+                ratios = ratios " " rps[names[k], r] / rps[peer[k], r]
             }
             key = names[k]; gsub(/-/, "_", key)
             line = line sprintf(" %s_rps=%.0f", key, median(list, rounds))
-            if (k > 1) vs[k] = sprintf(" %s_vs_nginx=%.4f", key, median(ratios, rounds))
+            if (k > 1 && k < 5) vs[k] = sprintf(" %s_vs_nginx=%.4f", key, median(ratios, rounds))
         }
         print line vs[2] vs[3] vs[4] " errors=" bad
     }' "$tmp/results"

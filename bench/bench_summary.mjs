@@ -412,7 +412,10 @@ row('CCD 4-link arm, 10 iter. (us per solve)', fmt(m('bvhdCcd'), 2), `three.js $
 row('CCD success rate (%)', fmt(m('bvhdSuccess')), `three.js ${fmt(m('threeSuccess'))}`, '',
   ">= three's", verdictOf(perRound.bvhdSuccess.length ? m('bvhdSuccess') >= m('threeSuccess') : null));
 if (http) {
-  row('GET frames/{n}, cycling (req/s)', fmt(http.frame_cycle_rps, 0), `nginx ${fmt(http.nginx_rps, 0)}`,
+  // cycling is judged against nginx cycling over the same frames with the same wrk script
+  const cyclePeer = Number.isFinite(http.nginx_cycle_rps) ? `nginx cycling ${fmt(http.nginx_cycle_rps, 0)}`
+    : `nginx ${fmt(http.nginx_rps, 0)}`;
+  row('GET frames/{n}, cycling (req/s)', fmt(http.frame_cycle_rps, 0), cyclePeer,
     x(http.frame_cycle_vs_nginx, 2), '>= 1.0x nginx', verdictOf(http.frame_cycle_vs_nginx >= 1));
   row('GET frames/0 (req/s)', fmt(http.frame_fixed_rps, 0), `nginx ${fmt(http.nginx_rps, 0)}`,
     x(http.frame_fixed_vs_nginx, 2), '>= 1.0x nginx', verdictOf(http.frame_fixed_vs_nginx >= 1));
