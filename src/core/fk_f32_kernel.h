@@ -153,32 +153,25 @@ static inline KTARGET void KNAME(put)(float *at, __m128 v, int three)
 static inline KTARGET void KNAME(store4)(VF a, VF b, VF c, VF d, float *out, size_t stride,
                                          int three)
 {
-#if KW == 16
-    __m512 t0 = _mm512_unpacklo_ps((__m512)a, (__m512)b);
-    __m512 t1 = _mm512_unpackhi_ps((__m512)a, (__m512)b);
-    __m512 t2 = _mm512_unpacklo_ps((__m512)c, (__m512)d);
-    __m512 t3 = _mm512_unpackhi_ps((__m512)c, (__m512)d);
     /* u_m's 128-bit chunk k is frame 4k + m */
-    __m512 u[4] = {_mm512_shuffle_ps(t0, t2, 0x44), _mm512_shuffle_ps(t0, t2, 0xEE),
-                   _mm512_shuffle_ps(t1, t3, 0x44), _mm512_shuffle_ps(t1, t3, 0xEE)};
+    const VF r[4] = {a, b, c, d};
+    VF u[4];
+    KNAME(transpose4)(r, u);
+#if KW == 16
     _Pragma("GCC unroll 4")
     for (int m = 0; m < 4; m++) {
-        KNAME(put)(out + (size_t)m * stride, _mm512_castps512_ps128(u[m]), three);
-        KNAME(put)(out + (size_t)(4 + m) * stride, _mm512_extractf32x4_ps(u[m], 1), three);
-        KNAME(put)(out + (size_t)(8 + m) * stride, _mm512_extractf32x4_ps(u[m], 2), three);
-        KNAME(put)(out + (size_t)(12 + m) * stride, _mm512_extractf32x4_ps(u[m], 3), three);
+        __m512 v = (__m512)u[m];
+        KNAME(put)(out + (size_t)m * stride, _mm512_castps512_ps128(v), three);
+        KNAME(put)(out + (size_t)(4 + m) * stride, _mm512_extractf32x4_ps(v, 1), three);
+        KNAME(put)(out + (size_t)(8 + m) * stride, _mm512_extractf32x4_ps(v, 2), three);
+        KNAME(put)(out + (size_t)(12 + m) * stride, _mm512_extractf32x4_ps(v, 3), three);
     }
 #else
-    __m256 t0 = _mm256_unpacklo_ps((__m256)a, (__m256)b);
-    __m256 t1 = _mm256_unpackhi_ps((__m256)a, (__m256)b);
-    __m256 t2 = _mm256_unpacklo_ps((__m256)c, (__m256)d);
-    __m256 t3 = _mm256_unpackhi_ps((__m256)c, (__m256)d);
-    __m256 u[4] = {_mm256_shuffle_ps(t0, t2, 0x44), _mm256_shuffle_ps(t0, t2, 0xEE),
-                   _mm256_shuffle_ps(t1, t3, 0x44), _mm256_shuffle_ps(t1, t3, 0xEE)};
     _Pragma("GCC unroll 4")
     for (int m = 0; m < 4; m++) {
-        KNAME(put)(out + (size_t)m * stride, _mm256_castps256_ps128(u[m]), three);
-        KNAME(put)(out + (size_t)(4 + m) * stride, _mm256_extractf128_ps(u[m], 1), three);
+        __m256 v = (__m256)u[m];
+        KNAME(put)(out + (size_t)m * stride, _mm256_castps256_ps128(v), three);
+        KNAME(put)(out + (size_t)(4 + m) * stride, _mm256_extractf128_ps(v, 1), three);
     }
 #endif
 }
