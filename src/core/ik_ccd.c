@@ -294,7 +294,7 @@ static void solve_unlimited(ik_chain *chain, const double target_in[3], int max_
     double *restrict inverse_reach = chain->work; /* p: 1 / |target - Z_i| this sweep */
     const double *restrict links0 = chain->links0;
     const double tx = target_in[0], ty = target_in[1], tz = target_in[2];
-    const double stall = 1e-14 * (chain->length > 0.0 ? chain->length : 1.0);
+    const double stall = ik_stall_bound(chain);
     double ex = points[3 * p], ey = points[3 * p + 1], ez = points[3 * p + 2];
     double error = result->error;
     int iteration = 0;
@@ -357,7 +357,7 @@ static void solve_unlimited(ik_chain *chain, const double target_in[3], int max_
         double previous = error;
         error = sqrt((ex - tx) * (ex - tx) + (ey - ty) * (ey - ty) + (ez - tz) * (ez - tz));
         bool last = iteration + 1 == max_iterations;
-        bool stop = error <= tolerance || (iteration > 0 && fabs(previous - error) <= stall);
+        bool stop = ik_should_stop(error, previous, iteration, tolerance, stall);
         if (stop || last) {
             /* the end the output pose has, from the rotations, decides */
             double link[3];
@@ -366,7 +366,7 @@ static void solve_unlimited(ik_chain *chain, const double target_in[3], int max_
             ey = points[3 * (p - 1) + 1] + link[1];
             ez = points[3 * (p - 1) + 2] + link[2];
             error = sqrt((ex - tx) * (ex - tx) + (ey - ty) * (ey - ty) + (ez - tz) * (ez - tz));
-            stop = error <= tolerance || (iteration > 0 && fabs(previous - error) <= stall);
+            stop = ik_should_stop(error, previous, iteration, tolerance, stall);
         }
         if (result->trace)
             result->trace[iteration] = error;
@@ -504,7 +504,7 @@ SHORT_INLINE void solve_short_p(ik_chain *chain, const double target[3], int max
     enum { CHUNK = 32 };
     const int chunk = CHUNK / p;
     const double *z0 = chain->points;
-    const double stall = 1e-14 * (chain->length > 0.0 ? chain->length : 1.0);
+    const double stall = ik_stall_bound(chain);
     double c[SHORT_PIVOTS][3];          /* links, working frame */
     double w[SHORT_PIVOTS][4];          /* W_m, working frame (w[0] unused: I) */
     double u[SHORT_PIVOTS][3];          /* unit Z_i → target */
@@ -633,14 +633,14 @@ SHORT_INLINE void solve_short_p(ik_chain *chain, const double target[3], int max
         double previous = error;
         error = fabs(reach - r[0]);
         bool final = iteration + 1 == max_iterations;
-        bool stop = error <= tolerance || (iteration > 0 && fabs(previous - error) <= stall);
+        bool stop = ik_should_stop(error, previous, iteration, tolerance, stall);
         if (stop || final) {
             /* the end the output pose has, from the rotations, decides */
             short_normalize(p, w, g);
             pending = 0;
             short_pose(chain, g, w, p);
             error = vec3_distance(chain->points + 3 * p, target);
-            stop = error <= tolerance || (iteration > 0 && fabs(previous - error) <= stall);
+            stop = ik_should_stop(error, previous, iteration, tolerance, stall);
         }
         if (result->trace)
             result->trace[iteration] = error;

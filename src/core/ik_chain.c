@@ -445,9 +445,7 @@ bool ik_record(const ik_chain *chain, const double target[3], int iteration, dou
     /* converged without reaching (an unreachable target, a limit): an
      * iteration that no longer changes the error at double precision ends
      * the solve instead of spending the rest of the budget */
-    double scale = chain->length > 0.0 ? chain->length : 1.0;
-    bool stalled = iteration > 0 && fabs(previous - error) <= 1e-14 * scale;
-    return result->reached || stalled;
+    return ik_should_stop(error, previous, iteration, tolerance, ik_stall_bound(chain));
 }
 
 

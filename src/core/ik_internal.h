@@ -181,9 +181,23 @@ void ik_solve_dls(ik_chain *chain, const ik_options *options, const double targe
 int ik_solve_two_bone(ik_chain *chain, const ik_options *options, const double target[3],
                       double tolerance, ik_result *result);
 
+/* The stopping rule of every iterative solve, for the error after iteration
+ * `iteration` (0-based) and the one before it: within tolerance, or
+ * stalled (the error changed by no more than `stall`, which is
+ * ik_stall_bound(chain): 1e-14 x chain length). */
+static inline double ik_stall_bound(const ik_chain *chain)
+{
+    return 1e-14 * (chain->length > 0.0 ? chain->length : 1.0);
+}
+
+static inline bool ik_should_stop(double error, double previous, int iteration, double tolerance,
+                                  double stall)
+{
+    return error <= tolerance || (iteration > 0 && fabs(previous - error) <= stall);
+}
+
 /* Record the error of iteration `iteration` (0-based) and return whether
- * the solve should stop: within tolerance, or stalled (the error changed by
- * no more than 1e-14 x chain length since the previous iteration). */
+ * the solve should stop (ik_should_stop). */
 bool ik_record(const ik_chain *chain, const double target[3], int iteration, double tolerance,
                ik_result *result);
 
