@@ -109,6 +109,20 @@ static void check_every_capacity(jsonw_writer write, void *cls, const char *expe
     free(buf);
 }
 
+/* `write` gives jansson's bytes of `expected` at every fixed capacity and
+ * growing from `initial` bytes. */
+static void check_fixed_and_growing(jsonw_writer write, void *cls, const json_t *expected,
+                                    int precision, size_t initial)
+{
+    char *text = dump(expected, precision);
+    check_every_capacity(write, cls, text, precision);
+    free(text);
+    jsonw w;
+    jsonw_init_growing(&w, initial, precision);
+    write(&w, cls);
+    assert_same_as_jansson(&w, expected, precision);
+}
+
 static void write_keys_and_strings(jsonw *w, void *cls)
 {
     (void)cls;
@@ -135,13 +149,7 @@ static void test_keys_and_strings_fixed_buffer(void **state)
                                "LeftUpLeg", "tab\there \"quoted\" \x7f caf\xc3\xa9", "",
                                "limits", "human", "k\n");
     assert_non_null(object);
-    char *expected = dump(object, 7);
-    check_every_capacity(write_keys_and_strings, NULL, expected, 7);
-    jsonw w;
-    jsonw_init_growing(&w, 1, 7);
-    write_keys_and_strings(&w, NULL);
-    assert_same_as_jansson(&w, object, 7);
-    free(expected);
+    check_fixed_and_growing(write_keys_and_strings, NULL, object, 7, 1);
     json_decref(object);
 }
 
@@ -171,16 +179,11 @@ static void test_repeat(void **state)
     json_array_append_new(expected, json_integer(7));
     for (int i = 0; i < 41; i++)
         json_array_append_new(expected, json_pack("[f,f,f]", 1.5, -2.25, 1e-7));
-    char *text = dump(expected, 12);
-    check_every_capacity(write_repeated, NULL, text, 12);
+    check_fixed_and_growing(write_repeated, NULL, expected, 12, 8);
     jsonw w;
-    jsonw_init_growing(&w, 8, 12);
-    write_repeated(&w, NULL);
-    assert_same_as_jansson(&w, expected, 12);
     jsonw_init_growing(&w, 8, 12);
     assert_false(jsonw_repeat(&w, 0, 1)); /* nothing written yet */
     jsonw_discard(&w);
-    free(text);
     json_decref(expected);
 }
 
