@@ -130,21 +130,33 @@ static void fk_f32_plan(const bvh_clip *clip, fk_f32_joint *plan)
 #define KTARGET __attribute__((target("avx2,fma,prfchw")))
 #define KNAME(x) x##_avx2
 #define KFMA(a, b, c) ((vf_avx2)_mm256_fmadd_ps((__m256)(a), (__m256)(b), (__m256)(c)))
+#define KUNPACKLO(a, b) ((vf_avx2)_mm256_unpacklo_ps((__m256)(a), (__m256)(b)))
+#define KUNPACKHI(a, b) ((vf_avx2)_mm256_unpackhi_ps((__m256)(a), (__m256)(b)))
+#define KSHUFFLE(a, b, imm) ((vf_avx2)_mm256_shuffle_ps((__m256)(a), (__m256)(b), (imm)))
 #include "fk_f32_kernel.h"
 #undef KW
 #undef KTARGET
 #undef KNAME
 #undef KFMA
+#undef KUNPACKLO
+#undef KUNPACKHI
+#undef KSHUFFLE
 
 #define KW 16
 #define KTARGET __attribute__((target("avx512f,fma,prfchw")))
 #define KNAME(x) x##_avx512
 #define KFMA(a, b, c) ((vf_avx512)_mm512_fmadd_ps((__m512)(a), (__m512)(b), (__m512)(c)))
+#define KUNPACKLO(a, b) ((vf_avx512)_mm512_unpacklo_ps((__m512)(a), (__m512)(b)))
+#define KUNPACKHI(a, b) ((vf_avx512)_mm512_unpackhi_ps((__m512)(a), (__m512)(b)))
+#define KSHUFFLE(a, b, imm) ((vf_avx512)_mm512_shuffle_ps((__m512)(a), (__m512)(b), (imm)))
 #include "fk_f32_kernel.h"
 #undef KW
 #undef KTARGET
 #undef KNAME
 #undef KFMA
+#undef KUNPACKLO
+#undef KUNPACKHI
+#undef KSHUFFLE
 
 #endif
 

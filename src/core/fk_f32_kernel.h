@@ -6,6 +6,8 @@
  *   KTARGET     the function attribute that enables the instruction set
  *   KNAME(x)    x with the width's suffix (x##_avx2, x##_avx512)
  *   KFMA(a,b,c) a·b + c rounded once (the width's FMA intrinsic)
+ *   KUNPACKLO, KUNPACKHI, KSHUFFLE(a,b,imm)  the width's unpacklo_ps,
+ *               unpackhi_ps and shuffle_ps (each within 128-bit lanes)
  * and the per-joint plan fk_f32_joint (which lanes rows feed a joint, its
  * offset as float32, its slot on the depth stack), made once per call.
  *
@@ -55,25 +57,14 @@ static inline KTARGET VF KNAME(load)(const float *at)
  * [r[0], r[1], r[2], r[3]]'s element a of lane m (8 shuffles). */
 static inline KTARGET void KNAME(transpose4)(const VF r[4], VF out[4])
 {
-#if KW == 16
-    __m512 t0 = _mm512_unpacklo_ps((__m512)r[0], (__m512)r[1]); /* r0.0 r1.0 r0.1 r1.1 */
-    __m512 t1 = _mm512_unpackhi_ps((__m512)r[0], (__m512)r[1]); /* r0.2 r1.2 r0.3 r1.3 */
-    __m512 t2 = _mm512_unpacklo_ps((__m512)r[2], (__m512)r[3]);
-    __m512 t3 = _mm512_unpackhi_ps((__m512)r[2], (__m512)r[3]);
-    out[0] = (VF)_mm512_shuffle_ps(t0, t2, 0x44);
-    out[1] = (VF)_mm512_shuffle_ps(t0, t2, 0xEE);
-    out[2] = (VF)_mm512_shuffle_ps(t1, t3, 0x44);
-    out[3] = (VF)_mm512_shuffle_ps(t1, t3, 0xEE);
-#else
-    __m256 t0 = _mm256_unpacklo_ps((__m256)r[0], (__m256)r[1]);
-    __m256 t1 = _mm256_unpackhi_ps((__m256)r[0], (__m256)r[1]);
-    __m256 t2 = _mm256_unpacklo_ps((__m256)r[2], (__m256)r[3]);
-    __m256 t3 = _mm256_unpackhi_ps((__m256)r[2], (__m256)r[3]);
-    out[0] = (VF)_mm256_shuffle_ps(t0, t2, 0x44);
-    out[1] = (VF)_mm256_shuffle_ps(t0, t2, 0xEE);
-    out[2] = (VF)_mm256_shuffle_ps(t1, t3, 0x44);
-    out[3] = (VF)_mm256_shuffle_ps(t1, t3, 0xEE);
-#endif
+    VF t0 = KUNPACKLO(r[0], r[1]); /* r0.0 r1.0 r0.1 r1.1 */
+    VF t1 = KUNPACKHI(r[0], r[1]); /* r0.2 r1.2 r0.3 r1.3 */
+    VF t2 = KUNPACKLO(r[2], r[3]);
+    VF t3 = KUNPACKHI(r[2], r[3]);
+    out[0] = KSHUFFLE(t0, t2, 0x44);
+    out[1] = KSHUFFLE(t0, t2, 0xEE);
+    out[2] = KSHUFFLE(t1, t3, 0x44);
+    out[3] = KSHUFFLE(t1, t3, 0xEE);
 }
 
 /* The block's MOTION values as float32, channel-major: lanes[c·KW + i] is
