@@ -848,10 +848,14 @@ describe('stream: one daemon over walk.bvh (and a wide clip)', () => {
     assert.ok(received[0] >= 15 && received[1] >= 15 && received[2] === 0);
     assert.ok(metric(text, 'bvhd_websocket_frames_sent_total') >= receivedBefore[0] + receivedBefore[1]);
     for (const c of clients) c.close();
-    await eventually(async () => metric(await getMetrics(server), 'bvhd_websocket_clients') <= before, 3000,
-      'bvhd_websocket_clients back down after the clients closed');
-    const gone = clientCounters(await getMetrics(server));
-    for (const id of fresh) assert.equal(gone[id], undefined, `client ${id} still listed after it closed`);
+    // `before` may count a client of an earlier test that was still closing: the
+    // gauge can reach it while one of these three is still being unlisted, so wait
+    // for both (the server unlists a client before it lowers the gauge)
+    await eventually(async () => {
+      const t = await getMetrics(server);
+      const listed = clientCounters(t);
+      return metric(t, 'bvhd_websocket_clients') <= before && fresh.every((id) => listed[id] === undefined);
+    }, 3000, 'the closed clients unlisted and bvhd_websocket_clients back down');
   });
 
   test('/metrics: each metric family is one group with one TYPE (Prometheus text format)', async () => {
