@@ -41,24 +41,26 @@ static const char serve_help[] =
     "  --help-config   list every config key with its default\n";
 
 /* The daemon's allocator policy (glibc; left alone when GLIBC_TUNABLES says
- * otherwise). Measured with the 23 shared clips (docs/BENCHMARKS.md):
- * - a fixed mmap threshold: glibc raises its threshold to the largest
- *   mmapped block freed, so after the first clip's file text (2.7 MB) every
- *   later text and motion array came from the heap, and the freed texts
- *   stayed resident as holes between clips (1.9 MB of 20.8 loaded). Fixed,
- *   every block of 128 KiB and more is its own mapping, given back on free.
- * - one arena: each HTTP worker thread had its own, and each kept the free
- *   space of the frame texts it had allocated and another thread evicted
- *   (3.6 MB of arenas for a 2 MiB frame cache). Small blocks stay
- *   per-thread (tcache) whatever the arena count. */
+ * otherwise). Measured with the 23 shared clips (docs/BENCHMARKS.md): a
+ * fixed mmap threshold. glibc raises its threshold to the largest mmapped
+ * block freed, so after the first clip's file text (2.7 MB) every later text
+ * and motion array came from the heap, and the freed texts stayed resident
+ * as holes between clips (1.9 MB of 20.8 loaded). Fixed, every block of
+ * 128 KiB and more is its own mapping, given back on free.
+ * The arenas are glibc's (one per thread, up to 8 per core). One arena
+ * (M_ARENA_MAX 1) once kept the HTTP workers' freed frame texts from staying
+ * in arenas of their own; since the frame cache trims after evicting
+ * (frame_cache.c), one arena or many measure the same resident memory, and
+ * one arena made every thread's malloc that misses its tcache wait on one
+ * lock: POST /ik served 51-52 k req/s with one arena and 66-70 k with two
+ * or more (wrk -t2 -c16, four alternated rounds). */
 static void serve_malloc_policy(void)
 {
-#ifdef M_ARENA_MAX
+#ifdef M_MMAP_THRESHOLD
     const char *tunables = getenv("GLIBC_TUNABLES");
     if (tunables && strstr(tunables, "glibc.malloc."))
         return;
     mallopt(M_MMAP_THRESHOLD, 128 * 1024);
-    mallopt(M_ARENA_MAX, 1);
 #endif
 }
 
