@@ -47,6 +47,12 @@
 
 /* frames due this soon are sent in the batch being run (early, never late) */
 static const double BATCH_EARLY_S = 0.002;
+/* a batch longer than this wakes the service loop when it ends (on_tick);
+ * a shorter one lets the next timer wait up to this much late, well inside
+ * a frame interval (8.3 ms at 120 fps). At 0.5 ms, 1000 streams cost
+ * 20-30 % more server CPU per frame (more, smaller batches); 2 and 4 ms
+ * measured alike at 2000 streams, 4 ms a little steadier. */
+static const double BATCH_WAKE_S = 0.004;
 
 _Static_assert(LWS_PRE <= GRID_HEADROOM, "grid frames keep room for the WebSocket header");
 
@@ -218,7 +224,17 @@ static void arm(worker *st)
                      delay > 0 ? (lws_usec_t)(delay * 1e6) : 0);
 }
 
-/* Run every connection due within BATCH_EARLY_S, then arm for the next. */
+/* Run every connection due within BATCH_EARLY_S, then arm for the next.
+ *
+ * libwebsockets runs this timer from its list of due timers with the time it
+ * read before calling it, and sets its next poll timeout from that same
+ * time: a timer armed here after a batch of d seconds waits d longer than
+ * asked. At 2000 streams a thread's batch took 8-30 ms, so it then slept as
+ * long with every stream overdue, sent two frames per stream in the next,
+ * longer, batch and settled at half its frame rate (each thread busy 48 %
+ * of the time in turns of about 100 ms, a fifth of the frames skipped).
+ * Waking the loop (lws_cancel_service) after a long batch makes it read the
+ * clock again before it waits. */
 static void on_tick(lws_sorted_usec_list_t *timer)
 {
     worker *st = lws_container_of(timer, worker, tick);
@@ -238,6 +254,8 @@ static void on_tick(lws_sorted_usec_list_t *timer)
     }
     st->in_batch = false;
     arm(st);
+    if (monotonic_s() - now > BATCH_WAKE_S)
+        lws_cancel_service(st->context);
 }
 
 static void io_schedule(void *cls, double delay_s)
