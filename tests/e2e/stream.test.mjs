@@ -851,11 +851,15 @@ describe('stream: one daemon over walk.bvh (and a wide clip)', () => {
     // `before` may count a client of an earlier test that was still closing: the
     // gauge can reach it while one of these three is still being unlisted, so wait
     // for both (the server unlists a client before it lowers the gauge)
+    let state = null;
     await eventually(async () => {
       const t = await getMetrics(server);
       const listed = clientCounters(t);
-      return metric(t, 'bvhd_websocket_clients') <= before && fresh.every((id) => listed[id] === undefined);
-    }, 3000, 'the closed clients unlisted and bvhd_websocket_clients back down');
+      state = { gauge: metric(t, 'bvhd_websocket_clients'), before, stillListed: fresh.filter((id) => listed[id] !== undefined) };
+      return state.gauge <= before && state.stillListed.length === 0;
+    }, 3000, 'the closed clients unlisted and bvhd_websocket_clients back down').catch((error) => {
+      throw new Error(`${error.message}: ${JSON.stringify(state)}`);
+    });
   });
 
   test('/metrics: each metric family is one group with one TYPE (Prometheus text format)', async () => {
