@@ -48,8 +48,9 @@
 /* frames due this soon are sent in the batch being run (early, never late) */
 static const double BATCH_EARLY_S = 0.002;
 /* a batch longer than this wakes the service loop when it ends (on_tick);
- * a shorter one lets the next timer wait up to this much late, less than
- * one frame interval at any fps a subscription may ask (240: 4.2 ms). At 0.5 ms, 1000 streams cost
+ * a shorter one lets the next timer wait about this much late at most, less
+ * than one frame interval at any fps a subscription may ask (240: 4.2 ms;
+ * a live one takes its clip's fps, uncapped). At 0.5 ms, 1000 streams cost
  * 20-30 % more server CPU per frame (more, smaller batches); 2 and 4 ms
  * measured alike at 2000 streams, 4 ms a little steadier. */
 static const double BATCH_WAKE_S = 0.004;
