@@ -825,11 +825,18 @@ describe('stream: one daemon over walk.bvh (and a wide clip)', () => {
     await clients[0].subscribe({ clip: 'walk' });
     await clients[1].subscribe({ clip: 'walk', format: 'binary' });
     await sleep(700);
-    const receivedBefore = clients.map((c) => c.messages.filter(isFrame).length);
-    const text = await getMetrics(server);
-    const received = clients.map((c) => c.messages.filter(isFrame).length);
     // a client of an earlier test may still be closing, so compare the gauge with the
-    // clients listed in the same scrape rather than with the count before
+    // clients listed in the same scrape rather than with the count before; the scrape
+    // reads the gauge and the list one after the other, so a client that closes
+    // between the two reads makes one scrape disagree: scrape again (at most 10 times)
+    let receivedBefore, text, received;
+    for (let attempt = 0; attempt < 10; attempt++) {
+      receivedBefore = clients.map((c) => c.messages.filter(isFrame).length);
+      text = await getMetrics(server);
+      received = clients.map((c) => c.messages.filter(isFrame).length);
+      if (metric(text, 'bvhd_websocket_clients') === Object.keys(clientCounters(text)).length) break;
+      await sleep(50);
+    }
     assert.equal(metric(text, 'bvhd_websocket_clients'), Object.keys(clientCounters(text)).length);
     assert.ok(metric(text, 'bvhd_websocket_clients') >= 3);
     assert.match(text, /^# TYPE bvhd_websocket_clients gauge$/m);
