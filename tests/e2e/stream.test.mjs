@@ -115,7 +115,8 @@ async function eventually(check, ms, what) {
   for (;;) {
     last = await check();
     if (last) return last;
-    if (Date.now() > deadline) assert.fail(`${what}: not within ${ms} ms (last: ${JSON.stringify(last)})`);
+    // `what` may be a function, for a message that says what the last check saw
+    if (Date.now() > deadline) assert.fail(`${typeof what === 'function' ? what() : what}: not within ${ms} ms (last: ${JSON.stringify(last)})`);
     await sleep(50);
   }
 }
@@ -828,15 +829,15 @@ describe('stream: one daemon over walk.bvh (and a wide clip)', () => {
     // a client of an earlier test may still be closing, so compare the gauge with the
     // clients listed in the same scrape rather than with the count before; the scrape
     // reads the gauge and the list one after the other, so a client that closes
-    // between the two reads makes one scrape disagree: scrape again (at most 10 times)
-    let receivedBefore, text, received;
-    for (let attempt = 0; attempt < 10; attempt++) {
-      receivedBefore = clients.map((c) => c.messages.filter(isFrame).length);
-      text = await getMetrics(server);
-      received = clients.map((c) => c.messages.filter(isFrame).length);
-      if (metric(text, 'bvhd_websocket_clients') === Object.keys(clientCounters(text)).length) break;
-      await sleep(50);
-    }
+    // between the two reads makes one scrape disagree: scrape again (for up to 1 s)
+    let scrape = null;
+    const { receivedBefore, text, received } = await eventually(async () => {
+      const counts = clients.map((c) => c.messages.filter(isFrame).length);
+      const t = await getMetrics(server);
+      scrape = { receivedBefore: counts, text: t, received: clients.map((c) => c.messages.filter(isFrame).length) };
+      return metric(t, 'bvhd_websocket_clients') === Object.keys(clientCounters(t)).length && scrape;
+    }, 1000, () => `one scrape's gauge and client list agree (last: gauge ${metric(scrape.text, 'bvhd_websocket_clients')}, ` +
+      `listed ${Object.keys(clientCounters(scrape.text)).length})`);
     assert.equal(metric(text, 'bvhd_websocket_clients'), Object.keys(clientCounters(text)).length);
     assert.ok(metric(text, 'bvhd_websocket_clients') >= 3);
     assert.match(text, /^# TYPE bvhd_websocket_clients gauge$/m);
@@ -864,9 +865,7 @@ describe('stream: one daemon over walk.bvh (and a wide clip)', () => {
       const listed = clientCounters(t);
       state = { gauge: metric(t, 'bvhd_websocket_clients'), before, stillListed: fresh.filter((id) => listed[id] !== undefined) };
       return state.gauge <= before && state.stillListed.length === 0;
-    }, 3000, 'the closed clients unlisted and bvhd_websocket_clients back down').catch((error) => {
-      throw new Error(`${error.message}: ${JSON.stringify(state)}`);
-    });
+    }, 3000, () => `the closed clients unlisted and bvhd_websocket_clients back down (last: ${JSON.stringify(state)})`);
   });
 
   test('/metrics: each metric family is one group with one TYPE (Prometheus text format)', async () => {
