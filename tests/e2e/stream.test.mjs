@@ -1543,6 +1543,10 @@ describe('stream threads: a daemon with ws_threads 3', () => {
       }
     }, 3000, 'a slot freed by a close');
     for (const c of clients) c.close();
+    // the next test opens 6 of the 7 slots at once: let these closes free theirs first
+    // (without the wait it was once refused "too many connections from this address")
+    await eventually(async () => metric(await getMetrics(server), 'bvhd_websocket_clients') === 0, 3000,
+      'bvhd_websocket_clients back to 0');
   });
 
   test('the daemon stops cleanly with streaming clients on every thread', async () => {
