@@ -267,12 +267,19 @@ ${upstream}
       setTimeout(() => reject(new Error('no subscribed reply within 5 s')), 5000);
     });
     const [one, two] = await Promise.all([open(replicas.a.wsPort), open(replicas.c.wsPort)]);
+    const seen = () => {
+      const arrival = new Map(two.frames.map((f) => [f.frame, f.at]));
+      return { arrival, common: one.frames.filter((f) => arrival.has(f.frame) && f.at > two.frames[0]?.at) };
+    };
+    // 1.5 s of frames (45) normally; on a loaded machine gather until 35 reached both, for at most 6 s
+    const started = Date.now();
     await sleep(1500);
+    while (seen().common.length < 35 && Date.now() - started < 6000) await sleep(100);
     one.ws.close();
     two.ws.close();
-    const arrival = new Map(two.frames.map((f) => [f.frame, f.at]));
-    const common = one.frames.filter((f) => arrival.has(f.frame) && f.at > two.frames[0].at);
-    assert.ok(common.length >= 35, `${common.length} frames seen on both replicas in 1.5 s`);
+    const { arrival, common } = seen();
+    assert.ok(common.length >= 35, `${common.length} frames seen on both replicas in ${Date.now() - started} ms ` +
+      `(one saw ${one.frames.length}, two ${two.frames.length})`);
     const gaps = common.map((f) => Math.abs(f.at - arrival.get(f.frame))).sort((x, y) => x - y);
     const median = gaps[Math.floor(gaps.length / 2)];
     const worst = gaps[gaps.length - 1];

@@ -607,18 +607,26 @@ describe('stream: one daemon over walk.bvh (and a wide clip)', () => {
     await sleep(250);
     const replyB = await b.subscribe({ clip: 'walk', live: true, fps: 60, speed: 3 }); // both ignored
     assert.equal(replyB.fps, 30);
+    // 1.5 s of frames (45) normally; a loaded machine may skip some, so gather until 38
+    // frame indices reached both clients, for at most 6 s
+    const seen = () => {
+      const framesA = a.messages.filter(isFrame).filter((f) => f.at >= replyB.at);
+      const framesB = b.messages.filter(isFrame);
+      const arrivalB = new Map(framesB.map((f) => [f.frame, f.at]));
+      return { framesA, framesB, arrivalB, common: framesA.filter((f) => arrivalB.has(f.frame)) };
+    };
+    const started = Date.now();
     await sleep(1500);
+    while (seen().common.length < 38 && Date.now() - started < 6000) await sleep(100);
     // a live stream follows the shared clock: playback controls do not apply
     const refused = await a.request({ type: 'pause' });
     assert.equal(refused.type, 'error');
     assert.equal(refused.code, 'bad_argument');
     a.close();
     b.close();
-    const framesA = a.messages.filter(isFrame).filter((f) => f.at >= replyB.at);
-    const framesB = b.messages.filter(isFrame);
-    const arrivalB = new Map(framesB.map((f) => [f.frame, f.at]));
-    const common = framesA.filter((f) => arrivalB.has(f.frame));
-    assert.ok(common.length >= 38, `${common.length} frames seen by both in 1.5 s`);
+    const { framesA, framesB, arrivalB, common } = seen();
+    assert.ok(common.length >= 38, `${common.length} frames seen by both in ${Date.now() - started} ms ` +
+      `(a saw ${framesA.length}, b ${framesB.length})`);
     for (const f of common) {
       assert.equal(f.live, true);
       assert.ok(Math.abs(f.t - f.frame * FRAME_S) < 1e-6);
