@@ -434,6 +434,38 @@ enum { SHORT_PIVOTS = 8 };
 #define SHORT_INLINE static inline
 #endif
 
+/* quat_mul(dst, a, b) for the short solve, on the pairs (x, y) and (z, w) where
+ * the compiler has vectors of two doubles: each lane forms the same products
+ * and sums them in the same order as quat_mul, so the result is the same to
+ * the bit, in about half the instructions:
+ *     (x, y) = a3 (b0, b1) + (a0, -a0)(b3, b2) + a1 (b2, b3) + (-a2, a2)(b1, b0)
+ *     (z, w) = a3 (b2, b3) + (a0, -a0)(b1, b0) - a1 (b0, b1) - (-a2, a2)(b3, b2) */
+#if defined(__GNUC__)
+typedef double short_pair __attribute__((vector_size(16)));
+
+SHORT_INLINE short_pair short_load(const double *v)
+{
+    short_pair pair;
+    memcpy(&pair, v, sizeof pair);
+    return pair;
+}
+
+SHORT_INLINE void short_quat_mul(double dst[4], const double a[4], const double b[4])
+{
+    const short_pair plus_minus = {1.0, -1.0};
+    short_pair b01 = short_load(b), b23 = short_load(b + 2);
+    short_pair b10 = {b01[1], b01[0]}, b32 = {b23[1], b23[0]};
+    short_pair a0 = a[0] * plus_minus, a1 = {a[1], a[1]}, a2 = -a[2] * plus_minus;
+    short_pair a3 = {a[3], a[3]};
+    short_pair xy = a3 * b01 + a0 * b32 + a1 * b23 + a2 * b10;
+    short_pair zw = a3 * b23 + a0 * b10 - a1 * b01 - a2 * b32;
+    memcpy(dst, &xy, sizeof xy);
+    memcpy(dst + 2, &zw, sizeof zw);
+}
+#else
+#define short_quat_mul quat_mul
+#endif
+
 /* The pose of the working state (G and W_m unit): body_rotations = G·W_m,
  * points from them (Z_{m+1} = Z_m + W_m·(Z0_{m+1} - Z0_m)), the end
  * included. */
@@ -475,10 +507,10 @@ SHORT_INLINE void short_compose(const int p, double (*w)[4], double g[4], const 
         if (m == 1)
             quat_copy(carry, d[1]);
         else
-            quat_mul(carry, carry, d[m]);
-        quat_mul(w[m], carry, w[m]);
+            short_quat_mul(carry, carry, d[m]);
+        short_quat_mul(w[m], carry, w[m]);
     }
-    quat_mul(g, g, d[0]);
+    short_quat_mul(g, g, d[0]);
 }
 
 /* Rescale the composed rotations to unit length (the products only
