@@ -466,9 +466,9 @@ SHORT_INLINE void short_quat_mul(double dst[4], const double a[4], const double 
 #define short_quat_mul quat_mul
 #endif
 
-/* The pose of the working state (G and W_m unit): body_rotations = G·W_m,
- * points from them (Z_{m+1} = Z_m + W_m·(Z0_{m+1} - Z0_m)), the end
- * included. */
+/* The pose of the working state (G unit, the W_m of any length):
+ * body_rotations = G·W_m scaled to unit length, points from them
+ * (Z_{m+1} = Z_m + W_m·(Z0_{m+1} - Z0_m)), the end included. */
 SHORT_INLINE void short_pose(ik_chain *chain, const double g[4], const double (*w)[4],
                              const int p)
 {
@@ -479,7 +479,7 @@ SHORT_INLINE void short_pose(ik_chain *chain, const double g[4], const double (*
             quat_copy(q, g);
         } else {
             quat_mul(q, g, w[m]);
-            ik_unit_quat(q, q);
+            quat_normalize(q, q);
         }
         quat_rotate(link, q, chain->links0 + 3 * m);
         vec3_add(chain->points + 3 * (m + 1), chain->points + 3 * m, link);
@@ -532,9 +532,10 @@ SHORT_INLINE void solve_short_p(ik_chain *chain, const double target[3], int max
     /* sweeps between normalisations of the rotations: each |D_i|² is at least
      * 0.25e-8 (a nearer half turn goes to the general sweep), so 32
      * turns shrink a unit product to no less than 5e-275, far above the
-     * smallest double (2.2e-308) */
+     * smallest double (2.2e-308); a sweep puts at most p - 1 turns into a
+     * W_m (D_1 .. D_m) and one into G */
     enum { CHUNK = 32 };
-    const int chunk = CHUNK / p;
+    const int chunk = p > 1 ? CHUNK / (p - 1) : CHUNK;
     const double *z0 = chain->points;
     const double stall = ik_stall_bound(chain);
     double c[SHORT_PIVOTS][3];          /* links, working frame */
@@ -616,7 +617,7 @@ SHORT_INLINE void solve_short_p(ik_chain *chain, const double target[3], int max
         if (degenerate) {
             /* an end or the target on a pivot (no direction to turn to), or
              * a near half turn: the general sweep from here */
-            short_normalize(p, w, g);
+            quat_normalize(g, g);
             short_pose(chain, g, w, p);
             result->error = error;
             general_sweeps(chain, target, iteration, max_iterations, tolerance, result);
@@ -658,21 +659,21 @@ SHORT_INLINE void solve_short_p(ik_chain *chain, const double target[3], int max
         vec3_sub(c[p - 1], a[0], at_last);
         vec3_scale(tw, a[0], reach * (r[0] * inverse_x[0]));
         short_compose(p, w, g, (const double (*)[4])d);
-        if (++pending == chunk) {
-            short_normalize(p, w, g);
-            pending = 0;
-        }
         double previous = error;
         error = fabs(reach - r[0]);
         bool final = iteration + 1 == max_iterations;
         bool stop = ik_should_stop(error, previous, iteration, tolerance, stall);
+        pending++;
         if (stop || final) {
             /* the end the output pose has, from the rotations, decides */
-            short_normalize(p, w, g);
-            pending = 0;
+            quat_normalize(g, g);
             short_pose(chain, g, w, p);
             error = vec3_distance(chain->points + 3 * p, target);
             stop = ik_should_stop(error, previous, iteration, tolerance, stall);
+        }
+        if (pending == chunk && !(stop || final)) {
+            short_normalize(p, w, g);
+            pending = 0;
         }
         if (result->trace)
             result->trace[iteration] = error;
