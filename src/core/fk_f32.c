@@ -198,12 +198,16 @@ int fk_frames_f32_on(fk_path path, const bvh_clip *clip, int first, int end, int
     if (path == FK_PATH_AVX512 || path == FK_PATH_AVX2) {
         fk_f32_joint plan[FK_F32_MAX_JOINTS];
         fk_f32_plan(clip, plan);
-        int width = path == FK_PATH_AVX512 ? 16 : 8;
-        done = count - count % width;
-        if (path == FK_PATH_AVX512)
-            frames_avx512(clip, plan, first, done, step, positions, orientations);
-        else
-            frames_avx2(clip, plan, first, done, step, positions, orientations);
+        /* a range shorter than one AVX-512 block can still fill AVX2 ones */
+        if (path == FK_PATH_AVX512 && count < 16 && f32_path_available(FK_PATH_AVX2))
+            path = FK_PATH_AVX2;
+        if (path == FK_PATH_AVX512 && count >= 16) {
+            frames_avx512(clip, plan, first, count, step, positions, orientations);
+            done = count;
+        } else if (path == FK_PATH_AVX2 && count >= 8) {
+            frames_avx2(clip, plan, first, count, step, positions, orientations);
+            done = count;
+        }
     }
 #endif
     size_t joints = (size_t)clip->joint_count;

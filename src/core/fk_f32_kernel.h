@@ -343,25 +343,34 @@ static KTARGET int KNAME(block)(const fk_f32_joint *plan, int joint_count, const
     return any;
 }
 
-/* FK of `count` frames first, first + step, ... (a multiple of KW) into the
- * float32 outputs; a block with a lane out of range is redone by the scalar
- * path. */
+/* FK of `count` frames first, first + step, ... (count >= KW) into the
+ * float32 outputs, KW frames per block; when count is not a multiple of KW
+ * the last block is frames count - KW ... count - 1, overlapping the one
+ * before it (each lane's arithmetic does not depend on its neighbours, so
+ * the frames written twice get the same values). A block with a lane out of
+ * range is redone by the scalar path. */
 static KTARGET void KNAME(frames)(const bvh_clip *clip, const fk_f32_joint *plan, int first,
                                   int count, int step, float *positions, float *orientations)
 {
     size_t joints = (size_t)clip->joint_count, channels = (size_t)clip->channel_count;
     float lanes[FK_F32_MAX_CHANNELS * KW];
-    for (int k = 0; k + KW <= count; k += KW) {
+    int last = count - KW;
+    for (int k = 0;; k += KW) {
+        if (k > last)
+            k = last;
         float *out_p = positions + (size_t)k * joints * 3;
         float *out_q = orientations ? orientations + (size_t)k * joints * 4 : NULL;
-        int more = k + 2 * KW <= count;
+        int next = k + KW < last ? k + KW : last;
         const double *rows[KW];
         for (int i = 0; i < KW; i++)
             rows[i] = clip->motion + ((size_t)first + (size_t)(k + i) * (size_t)step) * channels;
         KNAME(load_lanes)(rows, channels, lanes);
-        if (KNAME(block)(plan, clip->joint_count, lanes, out_p, out_q, more ? out_p + KW * joints * 3 : NULL,
-                           more && out_q ? out_q + KW * joints * 4 : NULL))
+        if (KNAME(block)(plan, clip->joint_count, lanes, out_p, out_q,
+                         k < last ? positions + (size_t)next * joints * 3 : NULL,
+                         k < last && out_q ? orientations + (size_t)next * joints * 4 : NULL))
             fk_f32_scalar(clip, first + k * step, KW, step, out_p, out_q);
+        if (k == last)
+            break;
     }
 }
 
