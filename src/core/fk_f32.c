@@ -49,6 +49,8 @@ typedef struct {
     unsigned char rotations;
     unsigned char order; /* three rotations: 9 axis[0] + 3 axis[1] + axis[2]; else 27 */
     unsigned char depth; /* slot on the depth stack; the parent's is depth - 1 */
+    unsigned char from_previous; /* the parent is the previous joint (its state is at hand) */
+    unsigned char saved; /* a child other than the next joint reads this one's slot */
 } fk_f32_joint;
 
 /* fk_frame's arithmetic in double on a depth stack, rounded to float32 on
@@ -100,6 +102,10 @@ static void fk_f32_plan(const bvh_clip *clip, fk_f32_joint *plan)
         const bvh_joint *joint = &clip->joints[j];
         fk_f32_joint *out = &plan[j];
         out->rotations = 0;
+        out->saved = 0;
+        out->from_previous = joint->parent >= 0 && joint->parent == j - 1;
+        if (joint->parent >= 0 && !out->from_previous)
+            plan[joint->parent].saved = 1;
         out->depth = joint->parent < 0 ? 0 : (unsigned char)(plan[joint->parent].depth + 1);
         for (int a = 0; a < 3; a++) {
             out->offset[a] = (float)joint->offset[a];

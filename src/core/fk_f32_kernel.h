@@ -20,7 +20,9 @@
  *      channel's half-angle sin and cos by polynomial (no table: gathers are
  *      slow), the first two single-axis factors multiplied with 4 products
  *      instead of 16, then Q_i = Q_parent · R_i and P_i = P_parent + Q_parent
- *      · L_i from the parent's slot on the depth stack;
+ *      · L_i from the parent's: the previous joint's, kept in registers, when
+ *      the parent is the previous joint (most joints), else the parent's slot
+ *      on the depth stack, which only joints with a later child write;
  *   3. the joint's position (and, when asked, orientation) goes to each
  *      frame's row by a 4 x KW transpose and one 16-byte store per frame;
  *      the output rows of the next block are prefetched for writing as the
@@ -253,6 +255,7 @@ static KTARGET int KNAME(block)(const fk_f32_joint *plan, int joint_count, const
     VI bad = {0};
     const VF zero = {0}, one = KNAME(splat)(1.0f);
     const int orientations = out_q != NULL;
+    VF gq[4] = {zero, zero, zero, one}, gp[3] = {zero, zero, zero}; /* the last joint's */
     for (int j = 0; j < joint_count; j++) {
         const fk_f32_joint *joint = &plan[j];
         /* 1. the local pose */
@@ -287,36 +290,66 @@ static KTARGET int KNAME(block)(const fk_f32_joint *plan, int joint_count, const
             _Pragma("GCC unroll 4")
             for (int a = 0; a < 4; a++)
                 r[a] = (VF)((VI)r[a] ^ sign);
-        /* 2. the global pose, from the parent's slot on the depth stack */
-        KNAME(state) *self = &stack[joint->depth];
+        /* 2. the global pose, from the parent's: the previous joint's in
+         * registers, or its slot on the depth stack */
+        VF pq[4], pp[3];
+        if (joint->depth == 0) {
+            pq[0] = pq[1] = pq[2] = zero;
+            pq[3] = one;
+            pp[0] = pp[1] = pp[2] = zero;
+        } else if (joint->from_previous) {
+            _Pragma("GCC unroll 4")
+            for (int a = 0; a < 4; a++)
+                pq[a] = gq[a];
+            _Pragma("GCC unroll 4")
+            for (int a = 0; a < 3; a++)
+                pp[a] = gp[a];
+        } else {
+            const KNAME(state) *up = &stack[joint->depth - 1];
+            _Pragma("GCC unroll 4")
+            for (int a = 0; a < 4; a++)
+                pq[a] = up->q[a];
+            _Pragma("GCC unroll 4")
+            for (int a = 0; a < 3; a++)
+                pp[a] = up->p[a];
+        }
         if (joint->depth == 0) {
             _Pragma("GCC unroll 4")
             for (int a = 0; a < 3; a++)
-                self->p[a] = l[a];
+                gp[a] = l[a];
             _Pragma("GCC unroll 4")
             for (int a = 0; a < 4; a++)
-                self->q[a] = r[a];
+                gq[a] = r[a];
         } else {
-            const VF *q = stack[joint->depth - 1].q, *pp = stack[joint->depth - 1].p;
+            const VF *q = pq;
             /* t = 2 (q.xyz x l); rotated = l + w t + q.xyz x t */
             VF tx = KFMA(q[1], l[2], -(q[2] * l[1]));
             VF ty = KFMA(q[2], l[0], -(q[0] * l[2]));
             VF tz = KFMA(q[0], l[1], -(q[1] * l[0]));
             tx = tx + tx; ty = ty + ty; tz = tz + tz;
-            self->p[0] = pp[0] + KFMA(q[3], tx, l[0]) + KFMA(q[1], tz, -(q[2] * ty));
-            self->p[1] = pp[1] + KFMA(q[3], ty, l[1]) + KFMA(q[2], tx, -(q[0] * tz));
-            self->p[2] = pp[2] + KFMA(q[3], tz, l[2]) + KFMA(q[0], ty, -(q[1] * tx));
+            gp[0] = pp[0] + KFMA(q[3], tx, l[0]) + KFMA(q[1], tz, -(q[2] * ty));
+            gp[1] = pp[1] + KFMA(q[3], ty, l[1]) + KFMA(q[2], tx, -(q[0] * tz));
+            gp[2] = pp[2] + KFMA(q[3], tz, l[2]) + KFMA(q[0], ty, -(q[1] * tx));
             /* Q = q · r (r = 1 for a joint without rotations: an End Site) */
             if (joint->rotations == 0) {
                 _Pragma("GCC unroll 4")
                 for (int a = 0; a < 4; a++)
-                    self->q[a] = q[a];
+                    gq[a] = q[a];
             } else {
-                self->q[0] = KFMA(q[3], r[0], KFMA(q[0], r[3], KFMA(q[1], r[2], -(q[2] * r[1]))));
-                self->q[1] = KFMA(q[3], r[1], KFMA(q[1], r[3], KFMA(q[2], r[0], -(q[0] * r[2]))));
-                self->q[2] = KFMA(q[3], r[2], KFMA(q[2], r[3], KFMA(q[0], r[1], -(q[1] * r[0]))));
-                self->q[3] = KFMA(q[3], r[3], -KFMA(q[0], r[0], KFMA(q[1], r[1], q[2] * r[2])));
+                gq[0] = KFMA(q[3], r[0], KFMA(q[0], r[3], KFMA(q[1], r[2], -(q[2] * r[1]))));
+                gq[1] = KFMA(q[3], r[1], KFMA(q[1], r[3], KFMA(q[2], r[0], -(q[0] * r[2]))));
+                gq[2] = KFMA(q[3], r[2], KFMA(q[2], r[3], KFMA(q[0], r[1], -(q[1] * r[0]))));
+                gq[3] = KFMA(q[3], r[3], -KFMA(q[0], r[0], KFMA(q[1], r[1], q[2] * r[2])));
             }
+        }
+        if (joint->saved) {
+            KNAME(state) *self = &stack[joint->depth];
+            _Pragma("GCC unroll 4")
+            for (int a = 0; a < 3; a++)
+                self->p[a] = gp[a];
+            _Pragma("GCC unroll 4")
+            for (int a = 0; a < 4; a++)
+                self->q[a] = gq[a];
         }
         /* 3. to the frames' rows; the next block's rows are fetched for writing
          * meanwhile, a joint's share at a time */
@@ -331,11 +364,11 @@ static KTARGET int KNAME(block)(const fk_f32_joint *plan, int joint_count, const
                 __builtin_prefetch(at + o, 1, 3);
         }
         if (j == joint_count - 1)
-            KNAME(store4)(self->p[0], self->p[1], self->p[2], self->p[2], out_p + 3 * (size_t)j, 3 * (size_t)joint_count, 1);
+            KNAME(store4)(gp[0], gp[1], gp[2], gp[2], out_p + 3 * (size_t)j, 3 * (size_t)joint_count, 1);
         else
-            KNAME(store4)(self->p[0], self->p[1], self->p[2], self->p[2], out_p + 3 * (size_t)j, 3 * (size_t)joint_count, 0);
+            KNAME(store4)(gp[0], gp[1], gp[2], gp[2], out_p + 3 * (size_t)j, 3 * (size_t)joint_count, 0);
         if (orientations)
-            KNAME(store4)(self->q[0], self->q[1], self->q[2], self->q[3], out_q + 4 * (size_t)j, 4 * (size_t)joint_count, 0);
+            KNAME(store4)(gq[0], gq[1], gq[2], gq[3], out_q + 4 * (size_t)j, 4 * (size_t)joint_count, 0);
     }
     int any = 0;
     for (int i = 0; i < KW; i++)
