@@ -69,6 +69,59 @@ static inline KTARGET void KNAME(transpose4)(const VF r[4], VF out[4])
     out[3] = KSHUFFLE(t1, t3, 0xEE);
 }
 
+#if KW == 16
+/* The block's MOTION values as float32, channel-major: lanes[c·KW + i] is
+ * channel c of frame i (rows[i]), for c below channels rounded up to 8 (the
+ * rows past the last channel hold zeros). Per 8 channels: each frame's 8
+ * doubles to 8 floats (a masked load for the last, short group: masked-off
+ * lanes neither load nor fault), then a 16 x 8 transpose in registers by
+ * four rounds of two-source permutes (32 vpermt2ps; no trip through memory):
+ *   1. frames f and f + 8 interleaved: channel c's pair at 2c;
+ *   2. with f + 4's: four frames of channels 0-3 (or 4-7) per vector;
+ *   3. with f + 2's: eight frames of two channels;
+ *   4. with f + 1's: one channel's 16 frames, in frame order. */
+static inline KTARGET void KNAME(load_lanes)(const double *const rows[KW], size_t channels,
+                                             float *lanes)
+{
+    const __m512i s1 = _mm512_setr_epi32(0, 16, 1, 17, 2, 18, 3, 19, 4, 20, 5, 21, 6, 22, 7, 23);
+    const __m512i s2[2] = {
+        _mm512_setr_epi32(0, 1, 16, 17, 2, 3, 18, 19, 4, 5, 20, 21, 6, 7, 22, 23),
+        _mm512_setr_epi32(8, 9, 24, 25, 10, 11, 26, 27, 12, 13, 28, 29, 14, 15, 30, 31)};
+    const __m512i s3[2] = {
+        _mm512_setr_epi32(0, 1, 2, 3, 16, 17, 18, 19, 4, 5, 6, 7, 20, 21, 22, 23),
+        _mm512_setr_epi32(8, 9, 10, 11, 24, 25, 26, 27, 12, 13, 14, 15, 28, 29, 30, 31)};
+    const __m512i s4[2] = {
+        _mm512_setr_epi32(0, 16, 4, 20, 2, 18, 6, 22, 1, 17, 5, 21, 3, 19, 7, 23),
+        _mm512_setr_epi32(8, 24, 12, 28, 10, 26, 14, 30, 9, 25, 13, 29, 11, 27, 15, 31)};
+    for (size_t c = 0; c < channels; c += 8) {
+        size_t left = channels - c < 8 ? channels - c : 8;
+        __mmask8 mask = (__mmask8)((1u << left) - 1u);
+        __m512 frame[KW], x[8], y[4][2], z[2][2][2];
+        _Pragma("GCC unroll 16")
+        for (int i = 0; i < KW; i++)
+            frame[i] = _mm512_castps256_ps512(
+                _mm512_cvtpd_ps(_mm512_maskz_loadu_pd(mask, rows[i] + c)));
+        _Pragma("GCC unroll 8")
+        for (int f = 0; f < 8; f++)
+            x[f] = _mm512_permutex2var_ps(frame[f], s1, frame[f + 8]);
+        _Pragma("GCC unroll 4")
+        for (int f = 0; f < 4; f++)
+            for (int h = 0; h < 2; h++)
+                y[f][h] = _mm512_permutex2var_ps(x[f], s2[h], x[f + 4]);
+        _Pragma("GCC unroll 2")
+        for (int f = 0; f < 2; f++)
+            for (int h = 0; h < 2; h++)
+                for (int p = 0; p < 2; p++)
+                    z[f][h][p] = _mm512_permutex2var_ps(y[f][h], s3[p], y[f + 2][h]);
+        _Pragma("GCC unroll 2")
+        for (int h = 0; h < 2; h++)
+            for (int p = 0; p < 2; p++)
+                for (int e = 0; e < 2; e++)
+                    _mm512_storeu_ps(lanes + (c + (size_t)(4 * h + 2 * p + e)) * KW,
+                                     _mm512_permutex2var_ps(z[0][h][p], s4[e], z[1][h][p]));
+    }
+}
+#else
 /* The block's MOTION values as float32, channel-major: lanes[c·KW + i] is
  * channel c of frame i (rows[i]), for c below channels rounded up to 8 (the
  * rows past the last channel hold zeros). Per 8 channels: each frame's 8
@@ -125,6 +178,8 @@ static inline KTARGET void KNAME(load_lanes)(const double *const rows[KW], size_
         }
     }
 }
+
+#endif
 
 /* One frame's 4 floats of a transposed group: all 4 at `at`, or (three)
  * only the first 3, for the last joint's position, whose fourth float
