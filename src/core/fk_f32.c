@@ -132,6 +132,41 @@ static void fk_f32_plan(const bvh_clip *clip, fk_f32_joint *plan)
 
 #include <immintrin.h>
 
+/* The AVX-512 path's half-angle sin and cos (fk_f32_kernel.h): sin(d/2)
+ * = d (T1 + d^2 (T3 + d^2 T5)), cos(d/2) = 1 + d^2 (T2 + d^2 T4) for d in
+ * degrees, |d| <= 11.25 (Taylor terms of x = d pi / 360), and the sin and
+ * cos of 11.25 i degrees for i = 0..31 (from double sin and cos of 0-78.75
+ * degrees rounded to float32, the other quadrants by symmetry). */
+#define FK_F32_T1 0.008726646259971648f
+#define FK_F32_T3 (-1.1076201946266225e-07f)
+#define FK_F32_T5 4.2175050723851717e-13f
+#define FK_F32_T2 (-3.807717747333857e-05f)
+#define FK_F32_T4 2.4164524072268705e-10f
+static const float fk_f32_half_sin[32] __attribute__((aligned(64))) = {
+    0.0f, 0x1.8f8b84p-3f, 0x1.87de2ap-2f, 0x1.1c73b4p-1f,
+    0x1.6a09e6p-1f, 0x1.a9b662p-1f, 0x1.d906bcp-1f, 0x1.f6297cp-1f,
+    0x1.000000p+0f, 0x1.f6297cp-1f, 0x1.d906bcp-1f, 0x1.a9b662p-1f,
+    0x1.6a09e6p-1f, 0x1.1c73b4p-1f, 0x1.87de2ap-2f, 0x1.8f8b84p-3f,
+    0.0f, -0x1.8f8b84p-3f, -0x1.87de2ap-2f, -0x1.1c73b4p-1f,
+    -0x1.6a09e6p-1f, -0x1.a9b662p-1f, -0x1.d906bcp-1f, -0x1.f6297cp-1f,
+    -0x1.000000p+0f, -0x1.f6297cp-1f, -0x1.d906bcp-1f, -0x1.a9b662p-1f,
+    -0x1.6a09e6p-1f, -0x1.1c73b4p-1f, -0x1.87de2ap-2f, -0x1.8f8b84p-3f};
+static const float fk_f32_half_cos[32] __attribute__((aligned(64))) = {
+    0x1.000000p+0f, 0x1.f6297cp-1f, 0x1.d906bcp-1f, 0x1.a9b662p-1f,
+    0x1.6a09e6p-1f, 0x1.1c73b4p-1f, 0x1.87de2ap-2f, 0x1.8f8b84p-3f,
+    0.0f, -0x1.8f8b84p-3f, -0x1.87de2ap-2f, -0x1.1c73b4p-1f,
+    -0x1.6a09e6p-1f, -0x1.a9b662p-1f, -0x1.d906bcp-1f, -0x1.f6297cp-1f,
+    -0x1.000000p+0f, -0x1.f6297cp-1f, -0x1.d906bcp-1f, -0x1.a9b662p-1f,
+    -0x1.6a09e6p-1f, -0x1.1c73b4p-1f, -0x1.87de2ap-2f, -0x1.8f8b84p-3f,
+    0.0f, 0x1.8f8b84p-3f, 0x1.87de2ap-2f, 0x1.1c73b4p-1f,
+    0x1.6a09e6p-1f, 0x1.a9b662p-1f, 0x1.d906bcp-1f, 0x1.f6297cp-1f};
+/* (1 - (sin^2 + cos^2)) / 2 of the entries above, i mod 16 (period 8) */
+static const float fk_f32_half_beta[16] __attribute__((aligned(64))) = {
+    0.0f, 0x1.ef8118p-26f, 0x1.ea371cp-26f, 0x1.014becp-27f,
+    0x1.26055cp-26f, 0x1.014becp-27f, 0x1.ea371cp-26f, 0x1.ef8118p-26f,
+    0.0f, 0x1.ef8118p-26f, 0x1.ea371cp-26f, 0x1.014becp-27f,
+    0x1.26055cp-26f, 0x1.014becp-27f, 0x1.ea371cp-26f, 0x1.ef8118p-26f};
+
 #define KW 8
 #define KTARGET __attribute__((target("avx2,fma,prfchw")))
 #define KNAME(x) x##_avx2

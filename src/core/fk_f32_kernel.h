@@ -17,8 +17,9 @@
  *   1. the block's MOTION values are copied, as float32, channel-major into
  *      `lanes` (one row of KW floats per channel);
  *   2. per joint, root to leaves, straight from the plan: each rotation
- *      channel's half-angle sin and cos by polynomial (no table: gathers are
- *      slow), the first two single-axis factors multiplied with 4 products
+ *      channel's half-angle sin and cos (AVX-512: a 32-entry table read by
+ *      register permutes, not gathers, and short polynomials; AVX2: longer
+ *      polynomials), the first two single-axis factors multiplied with 4 products
  *      instead of 16, then Q_i = Q_parent · R_i and P_i = P_parent + Q_parent
  *      · L_i from the parent's: the previous joint's, kept in registers, when
  *      the parent is the previous joint (most joints), else the parent's slot
@@ -224,6 +225,43 @@ static inline KTARGET void KNAME(store4)(VF a, VF b, VF c, VF d, float *out, siz
 #endif
 }
 
+#if KW == 16
+/* sin and cos of half of `angle` (degrees, 16 lanes), exactly signed. With
+ * k = round(a / 22.5) and d = a - 22.5 k (exact, |d| <= 11.25), a/2 =
+ * 11.25 k + d/2: sin and cos of 11.25 k degrees come from 32-entry tables
+ * (k mod 32: the half angle's period is 360 degrees) by two-source permutes
+ * indexed by the rounding's own low bits, those of d/2 from short Taylor
+ * polynomials in d (remainders below 2e-9), and the sums of angles give the
+ * pair. *sign is left alone (no sign to apply). Lanes outside the range set
+ * their bits in *bad. */
+static inline KTARGET void KNAME(half_sincos)(VF angle, VF *sin_out, VF *cos_out, VI *sign,
+                                              VI *bad)
+{
+    (void)sign;
+    const VF magic = KNAME(splat)(FK_F32_ROUND_MAGIC);
+    VI magnitude = (VI)angle & 0x7fffffff; /* as integers, ordered as |angle|; NaN above all */
+    *bad |= magnitude >= (VI)KNAME(splat)(FK_F32_ANGLE_LIMIT);
+    VF rounded = KFMA(angle, KNAME(splat)(1.0f / 22.5f), magic);
+    VF k = rounded - magic;
+    VF d = KFMA(k, KNAME(splat)(-22.5f), angle);
+    VF t = d * d;
+    VF sin_d = d * KFMA(t, KFMA(t, KNAME(splat)(FK_F32_T5), KNAME(splat)(FK_F32_T3)),
+                        KNAME(splat)(FK_F32_T1));
+    /* cos - 1, plus half the entry's shortfall from unit norm (the float32
+     * entries all fall short, by up to 5.8e-8; uncorrected, every turn would
+     * shrink the quaternions a little, and the positions with them) */
+    VF beta = (VF)_mm512_permutexvar_ps((__m512i)rounded, _mm512_load_ps(fk_f32_half_beta));
+    VF cos_d_1 = KFMA(t, KFMA(t, KNAME(splat)(FK_F32_T4), KNAME(splat)(FK_F32_T2)), beta);
+    __m512 sin_lo = _mm512_load_ps(fk_f32_half_sin), sin_hi = _mm512_load_ps(fk_f32_half_sin + 16);
+    __m512 cos_lo = _mm512_load_ps(fk_f32_half_cos), cos_hi = _mm512_load_ps(fk_f32_half_cos + 16);
+    VF sin_k = (VF)_mm512_permutex2var_ps(sin_lo, (__m512i)rounded, sin_hi);
+    VF cos_k = (VF)_mm512_permutex2var_ps(cos_lo, (__m512i)rounded, cos_hi);
+    /* sin_k + (sin_k (cos_d - 1) + cos_k sin_d), likewise the cos: the
+     * table entries pass with one rounding */
+    *sin_out = KFMA(sin_k, cos_d_1, KFMA(cos_k, sin_d, sin_k));
+    *cos_out = KFMA(cos_k, cos_d_1, KFMA(-sin_k, sin_d, cos_k));
+}
+#else
 /* sin and cos of half of `angle` (degrees, KW lanes), up to a common sign.
  * With n = round(a/360) and d = a - 360 n (|d| <= 180), a/2 = 180 n + d/2:
  * the polynomials give sin and cos of x = d/2 in radians (|x| <= pi/2), and
@@ -249,6 +287,8 @@ static inline KTARGET void KNAME(half_sincos)(VF angle, VF *sin_out, VF *cos_out
                                    x2, KNAME(splat)(FK_F32_C6)), x2, KNAME(splat)(FK_F32_C4)),
                          x2, KNAME(splat)(-0.5f)), x2, KNAME(splat)(1.0f));
 }
+
+#endif
 
 /* rotation · (s·axis, c), in place (clip_turn's formulas, with FMA). */
 static inline KTARGET void KNAME(turn)(VF r[4], int axis, VF s, VF c)
