@@ -232,15 +232,20 @@ static inline KTARGET void KNAME(store4)(VF a, VF b, VF c, VF d, float *out, siz
  * (k mod 32: the half angle's period is 360 degrees) by two-source permutes
  * indexed by the rounding's own low bits, those of d/2 from short Taylor
  * polynomials in d (remainders below 2e-9), and the sums of angles give the
- * pair. *sign is left alone (no sign to apply). Lanes outside the range set
- * their bits in *bad. */
+ * pair. *sign is left alone (no sign to apply). |angle|'s bits (as unsigned
+ * integers, ordered as |angle|, NaN above all) raise *largest, which the
+ * block compares with the range once. */
 static inline KTARGET void KNAME(half_sincos)(VF angle, VF *sin_out, VF *cos_out, VI *sign,
-                                              VI *bad)
+                                              VI *largest)
 {
     (void)sign;
     const VF magic = KNAME(splat)(FK_F32_ROUND_MAGIC);
     VI magnitude = (VI)angle & 0x7fffffff; /* as integers, ordered as |angle|; NaN above all */
-    *bad |= magnitude >= (VI)KNAME(splat)(FK_F32_ANGLE_LIMIT);
+#if KW == 16
+    *largest = (VI)_mm512_max_epu32((__m512i)*largest, (__m512i)magnitude);
+#else
+    *largest = (VI)_mm256_max_epu32((__m256i)*largest, (__m256i)magnitude);
+#endif
     VF rounded = KFMA(angle, KNAME(splat)(1.0f / 22.5f), magic);
     VF k = rounded - magic;
     VF d = KFMA(k, KNAME(splat)(-22.5f), angle);
@@ -267,13 +272,18 @@ static inline KTARGET void KNAME(half_sincos)(VF angle, VF *sin_out, VF *cos_out
  * the polynomials give sin and cos of x = d/2 in radians (|x| <= pi/2), and
  * the true pair is (-1)^n times them; n's parity (the low bit of the
  * rounding's float) goes into *sign's top bit, for the caller to apply once
- * per joint. Lanes outside the range set their bits in *bad. */
+ * per joint. |angle|'s bits (as unsigned integers, ordered as |angle|, NaN
+ * above all) raise *largest, which the block compares with the range once. */
 static inline KTARGET void KNAME(half_sincos)(VF angle, VF *sin_out, VF *cos_out, VI *sign,
-                                              VI *bad)
+                                              VI *largest)
 {
     const VF magic = KNAME(splat)(FK_F32_ROUND_MAGIC);
     VI magnitude = (VI)angle & 0x7fffffff; /* as integers, ordered as |angle|; NaN above all */
-    *bad |= magnitude >= (VI)KNAME(splat)(FK_F32_ANGLE_LIMIT);
+#if KW == 16
+    *largest = (VI)_mm512_max_epu32((__m512i)*largest, (__m512i)magnitude);
+#else
+    *largest = (VI)_mm256_max_epu32((__m256i)*largest, (__m256i)magnitude);
+#endif
     VF rounded = KFMA(angle, KNAME(splat)(1.0f / 360.0f), magic);
     *sign ^= (VI)rounded << 31;
     VF n = rounded - magic;
@@ -347,7 +357,7 @@ static KTARGET int KNAME(block)(const fk_f32_joint *plan, int joint_count, const
                                 const float *next_q)
 {
     KNAME(state) stack[FK_BLOCK_MAX_DEPTH];
-    VI bad = {0};
+    VI largest = {0}; /* the largest |angle| of each lane, as unsigned integer bits */
     const VF zero = {0}, one = KNAME(splat)(1.0f);
     const int orientations = out_q != NULL;
     VF gq[4] = {zero, zero, zero, one}, gp[3] = {zero, zero, zero}; /* the last joint's */
@@ -367,7 +377,7 @@ static KTARGET int KNAME(block)(const fk_f32_joint *plan, int joint_count, const
             _Pragma("GCC unroll 4")
             for (int t = 0; t < 3; t++)
                 KNAME(half_sincos)(KNAME(load)(lanes + (size_t)joint->rotation[t] * KW), &s[t],
-                                   &k[t], &sign, &bad);
+                                   &k[t], &sign, &largest);
             switch (joint->order) {
                 KROT3_CASES(0, 0) KROT3_CASES(0, 1) KROT3_CASES(0, 2)
                 KROT3_CASES(1, 0) KROT3_CASES(1, 1) KROT3_CASES(1, 2)
@@ -377,7 +387,7 @@ static KTARGET int KNAME(block)(const fk_f32_joint *plan, int joint_count, const
             for (int t = 0; t < joint->rotations; t++) {
                 VF s, k;
                 KNAME(half_sincos)(KNAME(load)(lanes + (size_t)joint->rotation[t] * KW), &s, &k,
-                                   &sign, &bad);
+                                   &sign, &largest);
                 KNAME(turn)(r, joint->axis[t], s, k);
             }
         }
@@ -467,7 +477,7 @@ static KTARGET int KNAME(block)(const fk_f32_joint *plan, int joint_count, const
     }
     int any = 0;
     for (int i = 0; i < KW; i++)
-        any |= bad[i];
+        any |= (uint32_t)largest[i] >= FK_F32_ANGLE_LIMIT_BITS;
     return any;
 }
 
