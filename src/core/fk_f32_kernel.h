@@ -70,6 +70,18 @@ static inline KTARGET void KNAME(transpose4)(const VF r[4], VF out[4])
     out[3] = KSHUFFLE(t1, t3, 0xEE);
 }
 
+/* transpose4 of [x, y, z, z] with 6 shuffles: lane m of out[a] is [x_a,
+ * y_a, z_a, z_a] of lane m. */
+static inline KTARGET void KNAME(transpose3)(VF x, VF y, VF z, VF out[4])
+{
+    VF t0 = KUNPACKLO(x, y); /* x.0 y.0 x.1 y.1 */
+    VF t1 = KUNPACKHI(x, y); /* x.2 y.2 x.3 y.3 */
+    out[0] = KSHUFFLE(t0, z, 0x04);
+    out[1] = KSHUFFLE(t0, z, 0x5E);
+    out[2] = KSHUFFLE(t1, z, 0xA4);
+    out[3] = KSHUFFLE(t1, z, 0xFE);
+}
+
 #if KW == 16
 /* The block's MOTION values as float32, channel-major: lanes[c·KW + i] is
  * channel c of frame i (rows[i]), for c below channels rounded up to 8 (the
@@ -195,17 +207,11 @@ static inline KTARGET void KNAME(put)(float *at, __m128 v, int three)
     }
 }
 
-/* Frame i's [a_i, b_i, c_i, d_i] to out + i x stride, every frame of the
- * block. A position's three coordinates pass c twice: the fourth float is
- * overwritten by the next joint's x (joints go in order), except for the
- * last joint (three), which stores only 3. */
-static inline KTARGET void KNAME(store4)(VF a, VF b, VF c, VF d, float *out, size_t stride,
-                                         int three)
+/* A transposed group's 4 floats per frame to the frames' rows: frame 4k +
+ * m's are u[m]'s 128-bit chunk k, stored at out + (4k + m) x stride (three:
+ * only the first 3). */
+static inline KTARGET void KNAME(put_rows)(const VF u[4], float *out, size_t stride, int three)
 {
-    /* u_m's 128-bit chunk k is frame 4k + m */
-    const VF r[4] = {a, b, c, d};
-    VF u[4];
-    KNAME(transpose4)(r, u);
 #if KW == 16
     _Pragma("GCC unroll 4")
     for (int m = 0; m < 4; m++) {
@@ -223,6 +229,27 @@ static inline KTARGET void KNAME(store4)(VF a, VF b, VF c, VF d, float *out, siz
         KNAME(put)(out + (size_t)(4 + m) * stride, _mm256_extractf128_ps(v, 1), three);
     }
 #endif
+}
+
+/* Frame i's [a_i, b_i, c_i, d_i] to out + i x stride, every frame of the
+ * block. */
+static inline KTARGET void KNAME(store4)(VF a, VF b, VF c, VF d, float *out, size_t stride)
+{
+    const VF r[4] = {a, b, c, d};
+    VF u[4];
+    KNAME(transpose4)(r, u);
+    KNAME(put_rows)(u, out, stride, 0);
+}
+
+/* Frame i's [x_i, y_i, z_i] to out + i x stride, every frame of the block,
+ * by 16-byte stores whose fourth float is overwritten by the next joint's x
+ * (joints go in order), except for the last joint (last), which stores only
+ * 3. */
+static inline KTARGET void KNAME(store3)(VF x, VF y, VF z, float *out, size_t stride, int last)
+{
+    VF u[4];
+    KNAME(transpose3)(x, y, z, u);
+    KNAME(put_rows)(u, out, stride, last);
 }
 
 #if KW == 16
@@ -469,11 +496,11 @@ static KTARGET int KNAME(block)(const fk_f32_joint *plan, int joint_count, const
                 __builtin_prefetch(at + o, 1, 3);
         }
         if (j == joint_count - 1)
-            KNAME(store4)(gp[0], gp[1], gp[2], gp[2], out_p + 3 * (size_t)j, 3 * (size_t)joint_count, 1);
+            KNAME(store3)(gp[0], gp[1], gp[2], out_p + 3 * (size_t)j, 3 * (size_t)joint_count, 1);
         else
-            KNAME(store4)(gp[0], gp[1], gp[2], gp[2], out_p + 3 * (size_t)j, 3 * (size_t)joint_count, 0);
+            KNAME(store3)(gp[0], gp[1], gp[2], out_p + 3 * (size_t)j, 3 * (size_t)joint_count, 0);
         if (orientations)
-            KNAME(store4)(gq[0], gq[1], gq[2], gq[3], out_q + 4 * (size_t)j, 4 * (size_t)joint_count, 0);
+            KNAME(store4)(gq[0], gq[1], gq[2], gq[3], out_q + 4 * (size_t)j, 4 * (size_t)joint_count);
     }
     int any = 0;
     for (int i = 0; i < KW; i++)
