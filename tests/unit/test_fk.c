@@ -9,6 +9,7 @@
 #include "support.h"
 
 #include <math.h>
+#include <stdbool.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -782,6 +783,179 @@ static void test_f32_every_channel_count(void **state)
     }
 }
 
+/* A branching skeleton (a 6-channel root; a spine whose two arms take the
+ * depth stack's saved slot; joints of 2 and 1 rotations; End Sites) for the
+ * range tests below: 40 frames of angles within the polynomials' range. */
+static bvh_clip *f32_branching_clip(void)
+{
+    char text[16384];
+    int at = snprintf(text, sizeof text,
+        "HIERARCHY\nROOT Hips\n{\nOFFSET 0 0 0\nCHANNELS 6 Xposition Yposition Zposition "
+        "Zrotation Xrotation Yrotation\nJOINT Spine\n{\nOFFSET 0 1 0\nCHANNELS 3 Xrotation "
+        "Zrotation Yrotation\nJOINT LArm\n{\nOFFSET 1 0.2 0\nCHANNELS 3 Yrotation Xrotation "
+        "Zrotation\nJOINT LFore\n{\nOFFSET 1 0 0.1\nCHANNELS 2 Yrotation Xrotation\nEnd Site\n"
+        "{\nOFFSET 0.5 0 0\n}\n}\n}\nJOINT RArm\n{\nOFFSET -1 0.2 0\nCHANNELS 3 Yrotation "
+        "Zrotation Xrotation\nJOINT RFore\n{\nOFFSET -1 0 0.1\nCHANNELS 1 Zrotation\nEnd Site\n"
+        "{\nOFFSET -0.5 0 0\n}\n}\n}\n}\n}\nMOTION\nFrames: 40\nFrame Time: 0.1\n");
+    uint64_t seed = 0xf32b10c5u;
+    for (int f = 0; f < 40; f++) {
+        for (int c = 0; c < 18; c++) {
+            double value = support_random_range(&seed, -1430.0, 1430.0);
+            at += snprintf(text + at, sizeof text - (size_t)at, "%s%.4f", c ? " " : "",
+                           c < 3 ? value / 1430.0 : value);
+        }
+        at += snprintf(text + at, sizeof text - (size_t)at, "\n");
+    }
+    assert_true(at < (int)sizeof text);
+    bvh_clip *clip = support_parse_text(text);
+    assert_int_equal(clip->channel_count, 18);
+    return clip;
+}
+
+enum { F32_GUARD = 32 };
+static const uint32_t F32_CANARY = 0x7fa5a5a5u; /* a NaN no path writes */
+
+/* n floats between two guards of F32_GUARD canaries (free with f32_free) */
+static float *f32_guarded(size_t n)
+{
+    float *block = malloc((n + 2 * F32_GUARD) * sizeof(float));
+    assert_non_null(block);
+    for (size_t i = 0; i < n + 2 * F32_GUARD; i++)
+        memcpy(block + i, &F32_CANARY, sizeof(float));
+    return block + F32_GUARD;
+}
+
+static void f32_free(float *at)
+{
+    free(at - F32_GUARD);
+}
+
+static bool f32_is_canary(const float *at)
+{
+    uint32_t bits;
+    memcpy(&bits, at, sizeof bits);
+    return bits == F32_CANARY;
+}
+
+/* fk_frames_f32 on `path` against the scalar path on one range: every
+ * float inside the caller's buffers written, none outside (both guards
+ * intact), each position within 1e-5 x height and each orientation entry
+ * within 1e-5 of the scalar path's; the frame `exact` (or -1) bit for bit
+ * the scalar path's (a frame with an angle out of range). Returns 1 on a
+ * failure, after a message. */
+static int f32_check_range(const bvh_clip *clip, fk_path path, int first, int end, int step,
+                           int exact)
+{
+    size_t joints = (size_t)clip->joint_count;
+    int count = fk_range_count(clip, first, end, step);
+    assert_true(count >= 0);
+    size_t np = (size_t)count * joints * 3, nq = (size_t)count * joints * 4;
+    float *want_p = f32_guarded(np), *want_q = f32_guarded(nq);
+    float *got_p = f32_guarded(np), *got_q = f32_guarded(nq);
+    assert_int_equal(fk_frames_f32_on(FK_PATH_SCALAR, clip, first, end, step, want_p, want_q),
+                     count);
+    assert_int_equal(fk_frames_f32_on(path, clip, first, end, step, got_p, got_q), count);
+    double height = bvh_clip_height(clip);
+    const char *why = NULL;
+    size_t at = 0;
+    for (size_t i = 0; i < F32_GUARD && !why; i++)
+        if (!f32_is_canary(got_p - F32_GUARD + i) || !f32_is_canary(got_p + np + i) ||
+            !f32_is_canary(got_q - F32_GUARD + i) || !f32_is_canary(got_q + nq + i))
+            why = "a write outside the caller's buffers";
+    for (size_t i = 0; i < np && !why; i++) {
+        at = i / (joints * 3);
+        bool same = memcmp(got_p + i, want_p + i, sizeof(float)) == 0;
+        if (f32_is_canary(got_p + i))
+            why = "a position not written";
+        else if ((int)at == exact ? !same : !(fabs(got_p[i] - want_p[i]) <= 1e-5 * height))
+            why = "a position off the scalar path's";
+    }
+    for (size_t i = 0; i < nq && !why; i++) {
+        at = i / (joints * 4);
+        bool same = memcmp(got_q + i, want_q + i, sizeof(float)) == 0;
+        if (f32_is_canary(got_q + i))
+            why = "an orientation not written";
+        else if ((int)at == exact ? !same : !(fabs(got_q[i] - want_q[i]) <= 1e-5))
+            why = "an orientation off the scalar path's";
+    }
+    if (why)
+        print_message("  f32 %s, frames %d..%d step %d (%d frames): %s (frame %zu)\n",
+                      fk_path_name(path), first, end, step, count, why, at);
+    f32_free(want_p);
+    f32_free(want_q);
+    f32_free(got_p);
+    f32_free(got_q);
+    return why != NULL;
+}
+
+/* The vector paths on ranges shorter than, as long as and just longer than
+ * a block of either width (1-20 frames), from frames 0, 1 and 5, with
+ * steps 1 and 3 (the last partial block overlaps the one before it; short
+ * AVX-512 ranges take AVX2 blocks): each within the bar of the scalar path,
+ * every frame of the range written and nothing outside it. */
+static void test_f32_short_ranges_stay_in_their_buffers(void **state)
+{
+    (void)state;
+    bvh_clip *clip = f32_branching_clip();
+    const fk_path paths[2] = {FK_PATH_AVX2, FK_PATH_AVX512};
+    const int firsts[3] = {0, 1, 5}, steps[2] = {1, 3};
+    int failures = 0, ranges = 0;
+    for (int p = 0; p < 2; p++) {
+        if (!fk_path_available(paths[p]))
+            continue;
+        for (int f = 0; f < 3; f++)
+            for (int s = 0; s < 2; s++)
+                for (int count = 1; count <= 20; count++) {
+                    int end = firsts[f] + (count - 1) * steps[s] + 1;
+                    if (end > clip->frame_count)
+                        break;
+                    failures += f32_check_range(clip, paths[p], firsts[f], end, steps[s], -1);
+                    ranges++;
+                }
+    }
+    if (ranges == 0)
+        print_message("  no vector path here: nothing to compare\n");
+    assert_int_equal(failures, 0);
+    bvh_clip_free(clip);
+}
+
+/* One angle out of the polynomials' range (NaN of either sign, infinities,
+ * +-1440 exactly, +-1e30, a double that rounds to 1440 in float32) in one
+ * frame at a block's edges or inside one (and in the overlapped tail), in
+ * a rotation of a 3-rotation joint, of the 2-rotation one and of the
+ * 1-rotation one: that frame is the scalar path's bit for bit (its block,
+ * and the overlapping one, are redone), the others within the bar. */
+static void test_f32_out_of_range_angle_in_any_lane(void **state)
+{
+    (void)state;
+    bvh_clip *clip = f32_branching_clip();
+    const double values[] = {NAN, -NAN, INFINITY, -INFINITY, 1440.0, -1440.0, 1e30, -1e30,
+                             1439.99999999, -1439.99999999};
+    const int frames[] = {0, 7, 8, 15, 16, 17, 31, 35, 39};
+    const int channels[] = {3, 5, 8, 13, 17}; /* root Z and Y, Spine Y, LFore X, RFore Z */
+    const fk_path paths[2] = {FK_PATH_AVX2, FK_PATH_AVX512};
+    int failures = 0;
+    for (size_t v = 0; v < sizeof values / sizeof values[0]; v++)
+        for (size_t f = 0; f < sizeof frames / sizeof frames[0]; f++) {
+            size_t c = (v + f) % (sizeof channels / sizeof channels[0]);
+            double *slot = clip->motion + (size_t)frames[f] * 18 + (size_t)channels[c];
+            double kept = *slot;
+            *slot = values[v];
+            for (int p = 0; p < 2; p++) {
+                if (!fk_path_available(paths[p]))
+                    continue;
+                failures += f32_check_range(clip, paths[p], 0, 40, 1, frames[f]);
+                if (frames[f] >= 1)
+                    failures += f32_check_range(clip, paths[p], 1, 40, 1, frames[f] - 1);
+            }
+            *slot = kept;
+        }
+    if (failures)
+        print_message("  (%d failing ranges)\n", failures);
+    assert_int_equal(failures, 0);
+    bvh_clip_free(clip);
+}
+
 /* A chain 70 joints deep is refused (BVHD_E_ARGUMENT, nothing written);
  * fk_frames takes it. */
 static void test_f32_refuses_deep_skeletons(void **state)
@@ -828,6 +1002,8 @@ int main(void)
         cmocka_unit_test(test_f32_accuracy_on_shared_corpus),
         cmocka_unit_test(test_f32_angles_of_many_turns),
         cmocka_unit_test(test_f32_every_channel_count),
+        cmocka_unit_test(test_f32_short_ranges_stay_in_their_buffers),
+        cmocka_unit_test(test_f32_out_of_range_angle_in_any_lane),
         cmocka_unit_test(test_f32_refuses_deep_skeletons),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
