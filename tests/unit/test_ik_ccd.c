@@ -316,6 +316,119 @@ static void test_short_chain_handovers_match_eager_sweep(void **state)
     bvh_clip_free(clip);
 }
 
+/* The short-chain path for every chain length it takes (1 .. 8 pivots:
+ * links of 0.5-1 up +Y from bent starts), with iteration budgets on either
+ * side of its normalisation interval (32 / (p - 1) sweeps) and of twice
+ * it, toward targets within reach and out of it: the same solve as the
+ * eager sweep within test_ik_ccd's bars (out of reach: the same error),
+ * unit output rotations, and the reported error the output pose's (to
+ * 1e-12 L: fk_pose's rounding). */
+static void test_short_chain_every_length_and_budget(void **state)
+{
+    (void)state;
+    uint64_t seed = UINT64_C(0xcc0de5);
+    int failures = 0;
+    for (int p = 1; p <= 8; p++) {
+        char text[4096];
+        int at = snprintf(text, sizeof text,
+                          "HIERARCHY\nROOT J0\n{\nOFFSET 0 0 0\nCHANNELS 6 Xposition Yposition "
+                          "Zposition Zrotation Xrotation Yrotation\n");
+        for (int j = 1; j < p; j++)
+            at += snprintf(text + at, sizeof text - (size_t)at,
+                           "JOINT J%d\n{\nOFFSET 0 %g 0\nCHANNELS 3 Zrotation Xrotation "
+                           "Yrotation\n", j, 0.5 + 0.25 * (j % 3));
+        at += snprintf(text + at, sizeof text - (size_t)at, "End Site\n{\nOFFSET 0 1 0\n}\n");
+        for (int j = 0; j < p; j++)
+            at += snprintf(text + at, sizeof text - (size_t)at, "}\n");
+        at += snprintf(text + at, sizeof text - (size_t)at, "MOTION\nFrames: 1\nFrame Time: 0.1\n");
+        for (int c = 0; c < 3 * p + 3; c++)
+            at += snprintf(text + at, sizeof text - (size_t)at, "0 ");
+        at += snprintf(text + at, sizeof text - (size_t)at, "\n");
+        assert_true(at < (int)sizeof text);
+        bvh_clip *clip = support_parse_text(text);
+        int joints = clip->joint_count;
+        ik_chain *chain[2];
+        for (int s = 0; s < 2; s++)
+            assert_int_equal(ik_chain_new(clip, 0, joints - 1, &chain[s], NULL), 0);
+        assert_int_equal(ik_chain_pivot_count(chain[0]), p);
+        ik_ccd_use_reference(chain[1], true);
+        double *block = malloc((size_t)joints * (4 + 3 + 2 * (4 + 3) + 2 * 3 + 4) * sizeof(double));
+        assert_non_null(block);
+        double *in_r = block, *in_t = in_r + 4 * joints;
+        double *out_r[2] = {in_t + 3 * joints, in_t + 7 * joints};
+        double *out_t[2] = {in_t + 11 * joints, in_t + 14 * joints};
+        double *pos[2] = {in_t + 17 * joints, in_t + 20 * joints}, *ori = in_t + 23 * joints;
+        int chunk = p > 1 ? 32 / (p - 1) : 32;
+        const int budgets[] = {1, chunk - 1, chunk, chunk + 1, 2 * chunk + 1, 400};
+        for (size_t b = 0; b < sizeof budgets / sizeof budgets[0]; b++)
+            for (int t = 0; t < 6; t++) {
+                if (budgets[b] < 1)
+                    continue;
+                assert_int_equal(bvh_clip_frame_pose(clip, 0, in_r, in_t), 0);
+                for (int j = 0; j < joints; j++) {
+                    double axis[3];
+                    for (int k = 0; k < 3; k++)
+                        axis[k] = support_random_range(&seed, -1.0, 1.0);
+                    vec3_scale(axis, axis, 1.0 / vec3_length(axis));
+                    quat_from_axis_angle(in_r + 4 * j, axis, support_random_range(&seed, -0.5, 0.5));
+                }
+                fk_pose(clip, in_r, in_t, pos[0], ori);
+                double reach = 0.0, direction[3], target[3];
+                for (int j = 1; j < joints; j++)
+                    reach += vec3_distance(pos[0] + 3 * j, pos[0] + 3 * clip->joints[j].parent);
+                do {
+                    for (int k = 0; k < 3; k++)
+                        direction[k] = support_random_range(&seed, -1.0, 1.0);
+                } while (vec3_dot(direction, direction) > 1.0 || vec3_dot(direction, direction) < 0.01);
+                vec3_scale(direction, direction, (t % 2 ? 1.5 : 0.9) * reach);
+                vec3_add(target, pos[0], direction);
+                ik_options options = {.solver = IK_CCD, .max_iterations = budgets[b],
+                                      .tolerance = t % 3 == 2 ? 1e-13 : 0.0};
+                ik_result result[2];
+                for (int s = 0; s < 2; s++) {
+                    memset(&result[s], 0, sizeof result[s]);
+                    assert_int_equal(ik_solve(chain[s], &options, in_r, in_t, target, out_r[s],
+                                              out_t[s], &result[s], NULL), 0);
+                    fk_pose(clip, out_r[s], out_t[s], pos[s], ori);
+                }
+                double length = ik_chain_length(chain[0]), worst_norm = 0.0, angle = 0.0;
+                for (int j = 0; j < joints; j++) {
+                    const double *q = out_r[0] + 4 * j;
+                    double norm = sqrt(vec3_dot(q, q) + q[3] * q[3]);
+                    worst_norm = fabs(norm - 1.0) > worst_norm ? fabs(norm - 1.0) : worst_norm;
+                    double a = rotation_angle_deg(out_r[0] + 4 * j, out_r[1] + 4 * j);
+                    angle = a > angle ? a : angle;
+                }
+                const double *end = pos[0] + 3 * (joints - 1);
+                double end_apart = vec3_distance(end, pos[1] + 3 * (joints - 1));
+                double own_error = vec3_distance(end, target);
+                /* out of reach, the chain straightens ever more slowly, and the
+                 * two may stall tens of sweeps apart (their errors then agree
+                 * to 1e-12 L; the turn about a straight chain is free) */
+                bool far = t % 2;
+                int extra = abs(result[0].iterations - result[1].iterations);
+                if ((far ? !(fabs(result[0].error - result[1].error) <= 1e-12 * length)
+                         : extra > 1 || !(angle <= (extra ? 1e-4 : 1e-6))) ||
+                    result[0].reached != result[1].reached || !(end_apart <= 1e-9 * length) ||
+                    !(worst_norm <= 1e-14) || !(fabs(result[0].error - own_error) <= 1e-12 * length) ||
+                    result[0].iterations > budgets[b]) {
+                    print_message("  %d pivots, budget %d, target %d: short path %d iterations, "
+                                  "error %.17g (pose's %.17g); eager %d, %.17g; ends %.3g L "
+                                  "apart, rotations %.3g deg apart, norm off by %.3g\n",
+                                  p, budgets[b], t, result[0].iterations, result[0].error,
+                                  own_error, result[1].iterations, result[1].error,
+                                  end_apart / length, angle, worst_norm);
+                    failures++;
+                }
+            }
+        free(block);
+        for (int s = 0; s < 2; s++)
+            ik_chain_free(chain[s]);
+        bvh_clip_free(clip);
+    }
+    assert_int_equal(failures, 0);
+}
+
 /* A chain keeps the state it derived from the last input pose (ik_chain's
  * memo) and skips FK when the next solve's pose is bit for bit the same.
  * Every solver, on a pose that changes between solves (in the same buffer)
@@ -389,6 +502,7 @@ int main(void)
         cmocka_unit_test(test_deferred_sweep_matches_eager_sweep),
         cmocka_unit_test(test_turn_at_extreme_angles),
         cmocka_unit_test(test_short_chain_handovers_match_eager_sweep),
+        cmocka_unit_test(test_short_chain_every_length_and_budget),
         cmocka_unit_test(test_same_pose_memo_is_exact),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
