@@ -252,6 +252,19 @@ static inline KTARGET void KNAME(store3)(VF x, VF y, VF z, float *out, size_t st
     KNAME(put_rows)(u, out, stride, last);
 }
 
+/* *largest per lane: the larger of it and |angle|'s bits, as unsigned
+ * integers (ordered as |angle|, NaN above all), for the block's one range
+ * check. */
+static inline KTARGET void KNAME(raise_largest)(VI *largest, VF angle)
+{
+    VI magnitude = (VI)angle & 0x7fffffff;
+#if KW == 16
+    *largest = (VI)_mm512_max_epu32((__m512i)*largest, (__m512i)magnitude);
+#else
+    *largest = (VI)_mm256_max_epu32((__m256i)*largest, (__m256i)magnitude);
+#endif
+}
+
 #if KW == 16
 /* sin and cos of half of `angle` (degrees, 16 lanes), exactly signed. With
  * k = round(a / 22.5) and d = a - 22.5 k (exact, |d| <= 11.25), a/2 =
@@ -267,12 +280,7 @@ static inline KTARGET void KNAME(half_sincos)(VF angle, VF *sin_out, VF *cos_out
 {
     (void)sign;
     const VF magic = KNAME(splat)(FK_F32_ROUND_MAGIC);
-    VI magnitude = (VI)angle & 0x7fffffff; /* as integers, ordered as |angle|; NaN above all */
-#if KW == 16
-    *largest = (VI)_mm512_max_epu32((__m512i)*largest, (__m512i)magnitude);
-#else
-    *largest = (VI)_mm256_max_epu32((__m256i)*largest, (__m256i)magnitude);
-#endif
+    KNAME(raise_largest)(largest, angle);
     VF rounded = KFMA(angle, KNAME(splat)(1.0f / 22.5f), magic);
     VF k = rounded - magic;
     VF d = KFMA(k, KNAME(splat)(-22.5f), angle);
@@ -305,12 +313,7 @@ static inline KTARGET void KNAME(half_sincos)(VF angle, VF *sin_out, VF *cos_out
                                               VI *largest)
 {
     const VF magic = KNAME(splat)(FK_F32_ROUND_MAGIC);
-    VI magnitude = (VI)angle & 0x7fffffff; /* as integers, ordered as |angle|; NaN above all */
-#if KW == 16
-    *largest = (VI)_mm512_max_epu32((__m512i)*largest, (__m512i)magnitude);
-#else
-    *largest = (VI)_mm256_max_epu32((__m256i)*largest, (__m256i)magnitude);
-#endif
+    KNAME(raise_largest)(largest, angle);
     VF rounded = KFMA(angle, KNAME(splat)(1.0f / 360.0f), magic);
     *sign ^= (VI)rounded << 31;
     VF n = rounded - magic;
