@@ -531,8 +531,9 @@ SHORT_INLINE void solve_short_p(ik_chain *chain, const double target[3], int max
 {
     /* sweeps between normalisations of the rotations: each |D_i|² is at least
      * 0.25e-8 (a nearer half turn goes to the general sweep), so 32
-     * turns shrink a unit product to no less than 5e-275, far above the
-     * smallest double (2.2e-308); a sweep puts at most p - 1 turns into a
+     * turns shrink a unit product's squared norm to no less than 5.4e-276
+     * (its norm to 2.3e-138), far above the smallest double (2.2e-308)
+     * and quat_normalize's cut-off; a sweep puts at most p - 1 turns into a
      * W_m (D_1 .. D_m) and one into G */
     enum { CHUNK = 32 };
     const int chunk = p > 1 ? CHUNK / (p - 1) : CHUNK;

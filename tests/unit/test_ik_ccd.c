@@ -282,7 +282,7 @@ static void test_short_chain_handovers_match_eager_sweep(void **state)
         {"near a half turn", {1e-12, -3.0, 0.0}, 3},
         {"reachable", {1.2, 2.1, -0.7}, 4},
         {"reachable, tolerance 1e-13", {-0.3, 1.1, 2.3}, 11},
-        {"out of reach (stalls after 21 chunks of sweeps)", {3.0, -4.0, 2.0}, 174},
+        {"out of reach (stalls after many normalisation intervals)", {3.0, -4.0, 2.0}, 174},
         {"folded back", {0.2, -0.5, 0.1}, 3},
     };
     for (size_t k = 0; k < sizeof cases / sizeof cases[0]; k++) {
