@@ -19,7 +19,6 @@
 /* The polynomial's range: |angle| below this many degrees (float32 holds
  * such an angle to 6e-5 degree); other lanes take the scalar path. */
 #define FK_F32_ANGLE_LIMIT 1440.0f
-#define FK_F32_ANGLE_LIMIT_BITS 0x44b40000u /* its float32 bits */
 /* 1.5 · 2^23: x + M rounds x to an integer in the low mantissa bits. */
 #define FK_F32_ROUND_MAGIC 12582912.0f
 #define FK_F32_HALF_DEG_TO_RAD ((float)(3.14159265358979323846 / 360.0))

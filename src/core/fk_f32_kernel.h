@@ -425,29 +425,9 @@ static KTARGET int KNAME(block)(const fk_f32_joint *plan, int joint_count, const
             _Pragma("GCC unroll 4")
             for (int a = 0; a < 4; a++)
                 r[a] = (VF)((VI)r[a] ^ sign);
-        /* 2. the global pose, from the parent's: the previous joint's in
-         * registers, or its slot on the depth stack */
-        VF pq[4], pp[3];
-        if (joint->depth == 0) {
-            pq[0] = pq[1] = pq[2] = zero;
-            pq[3] = one;
-            pp[0] = pp[1] = pp[2] = zero;
-        } else if (joint->from_previous) {
-            _Pragma("GCC unroll 4")
-            for (int a = 0; a < 4; a++)
-                pq[a] = gq[a];
-            _Pragma("GCC unroll 4")
-            for (int a = 0; a < 3; a++)
-                pp[a] = gp[a];
-        } else {
-            const KNAME(state) *up = &stack[joint->depth - 1];
-            _Pragma("GCC unroll 4")
-            for (int a = 0; a < 4; a++)
-                pq[a] = up->q[a];
-            _Pragma("GCC unroll 4")
-            for (int a = 0; a < 3; a++)
-                pp[a] = up->p[a];
-        }
+        /* 2. the global pose: a root's is its local one; another joint's
+         * from its parent's, the previous joint's in registers or its slot on
+         * the depth stack */
         if (joint->depth == 0) {
             _Pragma("GCC unroll 4")
             for (int a = 0; a < 3; a++)
@@ -456,6 +436,23 @@ static KTARGET int KNAME(block)(const fk_f32_joint *plan, int joint_count, const
             for (int a = 0; a < 4; a++)
                 gq[a] = r[a];
         } else {
+            VF pq[4], pp[3];
+            if (joint->from_previous) {
+                _Pragma("GCC unroll 4")
+                for (int a = 0; a < 4; a++)
+                    pq[a] = gq[a];
+                _Pragma("GCC unroll 4")
+                for (int a = 0; a < 3; a++)
+                    pp[a] = gp[a];
+            } else {
+                const KNAME(state) *up = &stack[joint->depth - 1];
+                _Pragma("GCC unroll 4")
+                for (int a = 0; a < 4; a++)
+                    pq[a] = up->q[a];
+                _Pragma("GCC unroll 4")
+                for (int a = 0; a < 3; a++)
+                    pp[a] = up->p[a];
+            }
             const VF *q = pq;
             /* t = 2 (q.xyz x l); rotated = l + w t + q.xyz x t */
             VF tx = KFMA(q[1], l[2], -(q[2] * l[1]));
@@ -505,9 +502,11 @@ static KTARGET int KNAME(block)(const fk_f32_joint *plan, int joint_count, const
         if (orientations)
             KNAME(store4)(gq[0], gq[1], gq[2], gq[3], out_q + 4 * (size_t)j, 4 * (size_t)joint_count);
     }
+    /* the range's float32 bits, ordered as raise_largest's */
+    const uint32_t limit_bits = ((union { float f; uint32_t u; }){FK_F32_ANGLE_LIMIT}).u;
     int any = 0;
     for (int i = 0; i < KW; i++)
-        any |= (uint32_t)largest[i] >= FK_F32_ANGLE_LIMIT_BITS;
+        any |= (uint32_t)largest[i] >= limit_bits;
     return any;
 }
 
