@@ -837,6 +837,24 @@ static bool f32_is_canary(const float *at)
     return bits == F32_CANARY;
 }
 
+/* n floats of one output against the scalar path's, frame_floats per
+ * frame: NULL when each is written and within `bar` (the frame `exact`: bit
+ * for bit), else the reason, with the frame in *frame. */
+static const char *f32_compare(const float *got, const float *want, size_t n,
+                               size_t frame_floats, double bar, int exact, size_t *frame,
+                               const char *unwritten, const char *off)
+{
+    for (size_t i = 0; i < n; i++) {
+        *frame = i / frame_floats;
+        bool same = memcmp(got + i, want + i, sizeof(float)) == 0;
+        if (f32_is_canary(got + i))
+            return unwritten;
+        if ((int)*frame == exact ? !same : !(fabs(got[i] - want[i]) <= bar))
+            return off;
+    }
+    return NULL;
+}
+
 /* fk_frames_f32 on `path` against the scalar path on one range: every
  * float inside the caller's buffers written, none outside (both guards
  * intact), each position within 1e-5 x height and each orientation entry
@@ -862,22 +880,12 @@ static int f32_check_range(const bvh_clip *clip, fk_path path, int first, int en
         if (!f32_is_canary(got_p - F32_GUARD + i) || !f32_is_canary(got_p + np + i) ||
             !f32_is_canary(got_q - F32_GUARD + i) || !f32_is_canary(got_q + nq + i))
             why = "a write outside the caller's buffers";
-    for (size_t i = 0; i < np && !why; i++) {
-        at = i / (joints * 3);
-        bool same = memcmp(got_p + i, want_p + i, sizeof(float)) == 0;
-        if (f32_is_canary(got_p + i))
-            why = "a position not written";
-        else if ((int)at == exact ? !same : !(fabs(got_p[i] - want_p[i]) <= 1e-5 * height))
-            why = "a position off the scalar path's";
-    }
-    for (size_t i = 0; i < nq && !why; i++) {
-        at = i / (joints * 4);
-        bool same = memcmp(got_q + i, want_q + i, sizeof(float)) == 0;
-        if (f32_is_canary(got_q + i))
-            why = "an orientation not written";
-        else if ((int)at == exact ? !same : !(fabs(got_q[i] - want_q[i]) <= 1e-5))
-            why = "an orientation off the scalar path's";
-    }
+    if (!why)
+        why = f32_compare(got_p, want_p, np, joints * 3, 1e-5 * height, exact, &at,
+                          "a position not written", "a position off the scalar path's");
+    if (!why)
+        why = f32_compare(got_q, want_q, nq, joints * 4, 1e-5, exact, &at,
+                          "an orientation not written", "an orientation off the scalar path's");
     if (why)
         print_message("  f32 %s, frames %d..%d step %d (%d frames): %s (frame %zu)\n",
                       fk_path_name(path), first, end, step, count, why, at);
