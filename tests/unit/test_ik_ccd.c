@@ -362,8 +362,6 @@ static void test_short_chain_every_length_and_budget(void **state)
         const int budgets[] = {1, chunk - 1, chunk, chunk + 1, 2 * chunk + 1, 400};
         for (size_t b = 0; b < sizeof budgets / sizeof budgets[0]; b++)
             for (int t = 0; t < 6; t++) {
-                if (budgets[b] < 1)
-                    continue;
                 assert_int_equal(bvh_clip_frame_pose(clip, 0, in_r, in_t), 0);
                 for (int j = 0; j < joints; j++) {
                     double axis[3];
