@@ -67,6 +67,13 @@ void ik_chain_free(ik_chain *chain)
     free(chain->links0);
     free(chain->memo_rotations);
     free(chain->memo_translations);
+    free(chain->limit_tan_degrees);
+    free(chain->limit_tans);
+    free(chain->limit_tan_valid);
+    free(chain->clamp_limited);
+    free(chain->clamp_limits);
+    free(chain->clamp_points);
+    free(chain->clamp_rotations);
     free(chain);
 }
 
@@ -136,7 +143,16 @@ int ik_chain_new(const bvh_clip *clip, int start_joint, int end_joint, ik_chain 
     chain->pivot_limit = malloc(p_max * sizeof(ik_limit *));
     chain->sweep_turns = malloc(p_max * 4 * sizeof(double));
     chain->links0 = malloc(p_max * 3 * sizeof(double));
-    if (!chain->sweep_turns || !chain->links0 || !chain->path || !chain->joint_body || !chain->global_positions ||
+    chain->limit_tan_degrees = malloc(p_max * 4 * sizeof(double));
+    chain->limit_tans = malloc(p_max * 4 * sizeof(double));
+    chain->limit_tan_valid = calloc(p_max, sizeof(bool));
+    chain->clamp_limited = malloc(p_max * sizeof(bool));
+    chain->clamp_limits = malloc(p_max * sizeof(ik_limit));
+    chain->clamp_points = malloc((p_max + 1) * 3 * sizeof(double));
+    chain->clamp_rotations = malloc(p_max * 4 * sizeof(double));
+    if (!chain->limit_tan_degrees || !chain->limit_tans || !chain->limit_tan_valid ||
+        !chain->clamp_limited || !chain->clamp_limits || !chain->clamp_points ||
+        !chain->clamp_rotations || !chain->sweep_turns || !chain->links0 || !chain->path || !chain->joint_body || !chain->global_positions ||
         !chain->global_orientations || !chain->pivot_joint || !chain->pivot_parent_frame ||
         !chain->pivot_child_frame || !chain->pivot_climbing || !chain->points ||
         !chain->points0 || !chain->link_lengths || !chain->body_rotations || !chain->work ||
@@ -517,19 +533,28 @@ static double clamp_to(double x, double lo, double hi, bool *changed)
     return x;
 }
 
-/* Project R into a frame limit; true when it changed. */
-static bool clamp_frame(const ik_limit *limit, double r[4])
+/* tan(angle / 2) of a frame limit's swing bounds: min and max about e1,
+ * then about e2 (clamp_frame's bounds on swing_tan). */
+static void swing_bound_tans(const ik_limit *limit, double tans[4])
+{
+    const double half = 0.5 * BVHD_DEG_TO_RAD;
+    tans[0] = tan(limit->swing_min_deg[0] * half);
+    tans[1] = tan(limit->swing_max_deg[0] * half);
+    tans[2] = tan(limit->swing_min_deg[1] * half);
+    tans[3] = tan(limit->swing_max_deg[1] * half);
+}
+
+/* Project R into a frame limit whose swing_bound_tans are `tans`; true
+ * when it changed. */
+static bool clamp_frame(const ik_limit *limit, const double tans[4], double r[4])
 {
     double n[4], swing[4], twist[4], e2[3];
     frame_split(limit, r, n, swing, twist);
     vec3_cross(e2, limit->aim, limit->swing_axis);
-    const double half = 0.5 * BVHD_DEG_TO_RAD;
     bool changed = false;
     double t1 = swing_tan(swing, limit->swing_axis), t2 = swing_tan(swing, e2);
-    t1 = clamp_to(t1, tan(limit->swing_min_deg[0] * half), tan(limit->swing_max_deg[0] * half),
-                  &changed);
-    t2 = clamp_to(t2, tan(limit->swing_min_deg[1] * half), tan(limit->swing_max_deg[1] * half),
-                  &changed);
+    t1 = clamp_to(t1, tans[0], tans[1], &changed);
+    t2 = clamp_to(t2, tans[2], tans[3], &changed);
     double angle = 2.0 * atan2(vec3_dot(twist, limit->aim), twist[3]);
     angle = clamp_to(angle, limit->twist_min_deg * BVHD_DEG_TO_RAD,
                      limit->twist_max_deg * BVHD_DEG_TO_RAD, &changed);
@@ -549,8 +574,10 @@ static bool clamp_frame(const ik_limit *limit, double r[4])
     return true;
 }
 
-/* Clamp a local rotation into a limit; true when it changed. */
-static bool clamp_rotation(const bvh_joint *joint, const ik_limit *limit, double r[4])
+/* Clamp a local rotation into a limit (`tans`: its swing_bound_tans when
+ * it has a frame); true when it changed. */
+static bool clamp_rotation(const bvh_joint *joint, const ik_limit *limit, const double tans[4],
+                           double r[4])
 {
     bool changed = false;
     if (limit->has_euler_range) {
@@ -587,7 +614,7 @@ static bool clamp_rotation(const bvh_joint *joint, const ik_limit *limit, double
             changed = true;
         }
     }
-    if (limit->has_frame && clamp_frame(limit, r))
+    if (limit->has_frame && clamp_frame(limit, tans, r))
         changed = true;
     return changed;
 }
@@ -608,7 +635,20 @@ bool ik_limit_pivot(ik_chain *chain, int i)
     quat_conjugate(inv, qp);
     quat_mul(local, inv, qc);
     quat_normalize(local, local);
-    if (!clamp_rotation(&chain->clip->joints[chain->pivot_joint[i]], limit, local))
+    const double *tans = NULL;
+    if (limit->has_frame) {
+        /* the bounds' tangents, kept per pivot while its bounds stay */
+        double *degrees = chain->limit_tan_degrees + 4 * i, *kept = chain->limit_tans + 4 * i;
+        const double now[4] = {limit->swing_min_deg[0], limit->swing_max_deg[0],
+                               limit->swing_min_deg[1], limit->swing_max_deg[1]};
+        if (!chain->limit_tan_valid[i] || memcmp(degrees, now, sizeof now) != 0) {
+            memcpy(degrees, now, sizeof now);
+            swing_bound_tans(limit, kept);
+            chain->limit_tan_valid[i] = true;
+        }
+        tans = kept;
+    }
+    if (!clamp_rotation(&chain->clip->joints[chain->pivot_joint[i]], limit, tans, local))
         return false;
     /* the new W_i that realises the clamped local rotation */
     double w_new[4], t[4], inv_q[4];
@@ -691,8 +731,10 @@ void ik_limit_all(ik_chain *chain)
 
 /* The chain's state in the input pose: FK of the chain-local joints only
  * (fk_pose's step, parents first), the path length, the points Z0 and the
- * links. Skipped when the pose is the one of the last call (the memo). */
-static void input_state(ik_chain *chain, const double *in_rotations,
+ * links. Skipped when the pose is the one of the last call (the memo):
+ * returns true then, false when it computed the state (and dropped the
+ * clamp memo, which was the old pose's). */
+static bool input_state(ik_chain *chain, const double *in_rotations,
                         const double *in_translations)
 {
     const bvh_clip *clip = chain->clip;
@@ -701,7 +743,8 @@ static void input_state(ik_chain *chain, const double *in_rotations,
         memcmp(chain->memo_rotations, in_rotations + 4 * first, count * 4 * sizeof(double)) == 0 &&
         memcmp(chain->memo_translations, in_translations + 3 * first,
                count * 3 * sizeof(double)) == 0)
-        return;
+        return true;
+    chain->clamp_valid = false; /* it was the old pose's */
     memcpy(chain->memo_rotations, in_rotations + 4 * first, count * 4 * sizeof(double));
     memcpy(chain->memo_translations, in_translations + 3 * first, count * 3 * sizeof(double));
     chain->memo_valid = true;
@@ -733,6 +776,46 @@ static void input_state(ik_chain *chain, const double *in_rotations,
         vec3_sub(chain->links0 + 3 * i, chain->points0 + 3 * (i + 1), chain->points0 + 3 * i);
         chain->link_lengths[i] = vec3_length(chain->links0 + 3 * i);
     }
+    return false;
+}
+
+/* Whether the clamp memo holds the input pose clamped into the limits the
+ * pivots have now. */
+static bool clamp_memo_fits(const ik_chain *chain)
+{
+    if (!chain->clamp_valid)
+        return false;
+    for (int i = 0; i < chain->pivot_count; i++) {
+        const ik_limit *limit = chain->pivot_limit[i];
+        if (chain->clamp_limited[i] != (limit != NULL) ||
+            (limit && memcmp(&chain->clamp_limits[i], limit, sizeof *limit) != 0))
+            return false;
+    }
+    return true;
+}
+
+/* Clamp the input pose into the pivots' limits (ik_limit_all), or take
+ * the result from the clamp memo when it holds this pose and these
+ * limits; `same_input`: the state is the memo's input pose. */
+static void clamp_input(ik_chain *chain, bool same_input)
+{
+    int p = chain->pivot_count;
+    size_t point_bytes = (size_t)(p + 1) * 3 * sizeof(double);
+    size_t rotation_bytes = (size_t)p * 4 * sizeof(double);
+    if (same_input && clamp_memo_fits(chain)) {
+        memcpy(chain->points, chain->clamp_points, point_bytes);
+        memcpy(chain->body_rotations, chain->clamp_rotations, rotation_bytes);
+        return;
+    }
+    ik_limit_all(chain);
+    for (int i = 0; i < p; i++) {
+        chain->clamp_limited[i] = chain->pivot_limit[i] != NULL;
+        if (chain->pivot_limit[i])
+            memcpy(&chain->clamp_limits[i], chain->pivot_limit[i], sizeof(ik_limit));
+    }
+    memcpy(chain->clamp_points, chain->points, point_bytes);
+    memcpy(chain->clamp_rotations, chain->body_rotations, rotation_bytes);
+    chain->clamp_valid = true;
 }
 
 int ik_solve(ik_chain *chain, const ik_options *options, const double *in_rotations,
@@ -762,7 +845,7 @@ int ik_solve(ik_chain *chain, const ik_options *options, const double *in_rotati
     if (!isfinite(options->tolerance) || !isfinite(options->damping) || options->damping < 0.0)
         return bvhd_error_set(err, BVHD_E_ARGUMENT, 0, 0, "tolerance and damping must be finite");
 
-    input_state(chain, in_rotations, in_translations);
+    bool same_input = input_state(chain, in_rotations, in_translations);
     int p = chain->pivot_count;
     memcpy(chain->points, chain->points0, (size_t)(p + 1) * 3 * sizeof(double));
     for (int i = 0; i < p; i++) {
@@ -783,7 +866,7 @@ int ik_solve(ik_chain *chain, const ik_options *options, const double *in_rotati
     result->iterations = 0;
     /* the input pose itself may break a limit: clamp it before judging it */
     if (options->limit_count > 0)
-        ik_limit_all(chain);
+        clamp_input(chain, same_input);
     result->error = ik_end_error(chain, target);
     result->reached = result->error <= tolerance;
 

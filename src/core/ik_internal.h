@@ -60,6 +60,26 @@ struct ik_chain {
     double *work;                /* solver scratch: 12 × p doubles */
     const ik_limit **pivot_limit;/* p: the limit on each pivot's joint, or NULL */
 
+    /* tan(angle / 2) of each pivot's frame-limit swing bounds (min e1, max
+     * e1, min e2, max e2), kept with the degrees they came from (compared
+     * bit for bit at each use), so a limit's constant bounds are not
+     * recomputed by every clamp of every solve. */
+    double *limit_tan_degrees;   /* p × 4: swing_min_deg[0], swing_max_deg[0], [1], [1] */
+    double *limit_tans;          /* p × 4 */
+    bool *limit_tan_valid;       /* p */
+
+    /* The input pose clamped into its limits (ik_solve's ik_limit_all, the
+     * first step of every limited solve), kept with the limits it was
+     * clamped into: a solve on the memo's input pose (memo_valid, the
+     * same bits) whose pivots have the same limits (the same bytes)
+     * starts from these points and body rotations, which are what the
+     * clamp computes from them. */
+    bool clamp_valid;
+    bool *clamp_limited;         /* p: whether pivot i had a limit */
+    ik_limit *clamp_limits;      /* p: a copy of it */
+    double *clamp_points;        /* (p + 1) × 3 */
+    double *clamp_rotations;     /* p × 4 */
+
     /* A CCD sweep's deferred turns (ik_ccd.c). While `sweeping`, turning
      * pivot i (ik_rotate_bodies) turns body i and the end point Z_p only and
      * composes the turn into sweep_turns[i]: a sweep visits the pivots from

@@ -494,6 +494,83 @@ static void test_same_pose_memo_is_exact(void **state)
     bvh_clip_free(clip);
 }
 
+/* A chain also keeps the input pose clamped into its limits (the clamp
+ * memo) and the tangents of each frame limit's swing bounds. Every solver,
+ * with limits that change in place between solves (the same array, other
+ * bounds), are added and dropped, on a pose that changes too, must give
+ * exactly the output of a chain that never solved before. */
+static void test_limited_memo_is_exact(void **state)
+{
+    (void)state;
+    bvh_clip *clip = support_parse_text(
+        "HIERARCHY\nROOT A\n{\nOFFSET 0 0 0\nCHANNELS 6 Xposition Yposition Zposition "
+        "Zrotation Xrotation Yrotation\nJOINT B\n{\nOFFSET 0 1 0\nCHANNELS 3 Zrotation "
+        "Xrotation Yrotation\nJOINT C\n{\nOFFSET 0 1 0\nCHANNELS 3 Zrotation Xrotation "
+        "Yrotation\nJOINT E\n{\nOFFSET 0 1 0\nCHANNELS 3 Zrotation Xrotation Yrotation\n"
+        "End Site\n{\nOFFSET 0 1 0\n}\n}\n}\n}\n}\n"
+        "MOTION\nFrames: 1\nFrame Time: 0.1\n0.1 0.2 0.3 10 20 30 15 -25 5 40 10 -20 -30 35 12\n");
+    enum { JOINTS = 5 };
+    assert_int_equal(clip->joint_count, JOINTS);
+    int b = bvh_find_joint(clip, "B"), c = bvh_find_joint(clip, "C");
+    int e = bvh_find_joint(clip, "E"), end = e + 1;
+    double in_r[4 * JOINTS], in_t[3 * JOINTS], out_r[2][4 * JOINTS], out_t[2][3 * JOINTS];
+    assert_int_equal(bvh_clip_frame_pose(clip, 0, in_r, in_t), 0);
+    const double target[3] = {0.9, 2.1, 0.7};
+    /* C: a swing/twist frame (the input pose breaks it), E: a cone */
+    ik_limit limits[2];
+    memset(limits, 0, sizeof limits);
+    limits[0] = (ik_limit){.joint = c, .has_frame = true, .frame_parent = {0, 0, 0, 1},
+                           .frame_child = {0, 0, 0, 1}, .aim = {0, 1, 0},
+                           .swing_axis = {1, 0, 0}, .swing_min_deg = {-10, -5},
+                           .swing_max_deg = {12, 8}, .twist_min_deg = -15, .twist_max_deg = 15};
+    limits[1] = (ik_limit){.joint = e, .max_angle_deg = 20};
+    for (int solver = 0; solver < IK_TWO_BONE; solver++) {
+        ik_chain *kept;
+        assert_int_equal(ik_chain_new(clip, b, end, &kept, NULL), 0);
+        ik_options options = {.solver = (ik_solver)solver, .max_iterations = 50,
+                              .limits = limits, .limit_count = 2};
+        for (int change = 0; change < 8; change++) {
+            /* 0: the first solve; 1: none; 2: C's swing bounds narrower (in
+             * place); 3: E's cone dropped; 4: E's cone back, wider; 5: B
+             * turned 7° about x; 6: C's twist range narrower; 7: none */
+            if (change == 2) {
+                limits[0].swing_min_deg[0] = -4;
+                limits[0].swing_max_deg[1] = 3;
+            }
+            options.limit_count = change == 3 ? 1 : 2;
+            if (change == 4)
+                limits[1].max_angle_deg = 28;
+            if (change == 5) {
+                const double x_axis[3] = {1.0, 0.0, 0.0};
+                double turn[4];
+                quat_from_axis_angle(turn, x_axis, 7.0 * BVHD_DEG_TO_RAD);
+                quat_mul(in_r + 4 * b, turn, in_r + 4 * b);
+            }
+            if (change == 6) {
+                limits[0].twist_min_deg = -3;
+                limits[0].twist_max_deg = 2;
+            }
+            ik_chain *fresh;
+            assert_int_equal(ik_chain_new(clip, b, end, &fresh, NULL), 0);
+            ik_result result[2] = {{0}, {0}};
+            assert_int_equal(ik_solve(kept, &options, in_r, in_t, target, out_r[0], out_t[0],
+                                      &result[0], NULL), 0);
+            assert_int_equal(ik_solve(fresh, &options, in_r, in_t, target, out_r[1], out_t[1],
+                                      &result[1], NULL), 0);
+            if (memcmp(out_r[0], out_r[1], sizeof out_r[0]) != 0 ||
+                memcmp(out_t[0], out_t[1], sizeof out_t[0]) != 0 ||
+                result[0].error != result[1].error ||
+                result[0].iterations != result[1].iterations)
+                fail_msg("%s, change %d: the chain that solved with earlier limits differs from "
+                         "a fresh one (error %.17g vs %.17g)", ik_solver_name((ik_solver)solver),
+                         change, result[0].error, result[1].error);
+            ik_chain_free(fresh);
+        }
+        ik_chain_free(kept);
+    }
+    bvh_clip_free(clip);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -502,6 +579,7 @@ int main(void)
         cmocka_unit_test(test_short_chain_handovers_match_eager_sweep),
         cmocka_unit_test(test_short_chain_every_length_and_budget),
         cmocka_unit_test(test_same_pose_memo_is_exact),
+        cmocka_unit_test(test_limited_memo_is_exact),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
