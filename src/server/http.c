@@ -58,10 +58,19 @@ static const struct {
     {"/stream-info", M_GET, "GET, HEAD", ROUTE_STREAM_INFO, h_stream_info},
 };
 
-/* The route of `url`, or -1 (a static file or nothing). */
+/* The route of `url`, or -1 (a static file or nothing). Every pattern's
+ * first segment is a literal, which url_match compares exactly, so a
+ * route whose first segment is not the URL's is passed over unmatched. */
 static int find_route(const char *url, char *scratch, size_t size, const char **params)
 {
+    const char *first = url[0] == '/' ? url + 1 : url;
+    size_t first_length = strcspn(first, "/");
+    params[0] = params[1] = NULL;
     for (int i = 0; i < (int)(sizeof routes / sizeof routes[0]); i++) {
+        const char *pattern = routes[i].pattern + 1;
+        if (pattern[0] != '*' && (strncmp(pattern, first, first_length) != 0 ||
+                                  (pattern[first_length] != '/' && pattern[first_length] != '\0')))
+            continue;
         params[0] = params[1] = NULL;
         if (url_match(routes[i].pattern, url, scratch, size, params, HTTP_MAX_PARAMS))
             return i;
