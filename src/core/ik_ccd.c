@@ -450,13 +450,28 @@ SHORT_INLINE short_pair short_load(const double *v)
     return pair;
 }
 
+typedef long long short_bits __attribute__((vector_size(16)));
+
+/* (v0, -v1) and (-v0, v1): the sign flips of a multiplication by (1, -1)
+ * or (-1, 1), bit for bit, as logic operations (off the multipliers) */
+SHORT_INLINE short_pair short_negate_high(short_pair v)
+{
+    const short_bits sign = {0, (long long)(1ULL << 63)};
+    return (short_pair)((short_bits)v ^ sign);
+}
+
+SHORT_INLINE short_pair short_negate_low(short_pair v)
+{
+    const short_bits sign = {(long long)(1ULL << 63), 0};
+    return (short_pair)((short_bits)v ^ sign);
+}
+
 SHORT_INLINE void short_quat_mul(double dst[4], const double a[4], const double b[4])
 {
-    const short_pair plus_minus = {1.0, -1.0};
     short_pair b01 = short_load(b), b23 = short_load(b + 2);
     short_pair b10 = {b01[1], b01[0]}, b32 = {b23[1], b23[0]};
-    short_pair a0 = a[0] * plus_minus, a1 = {a[1], a[1]}, a2 = -a[2] * plus_minus;
-    short_pair a3 = {a[3], a[3]};
+    short_pair a0 = short_negate_high((short_pair){a[0], a[0]}), a1 = {a[1], a[1]};
+    short_pair a2 = short_negate_low((short_pair){a[2], a[2]}), a3 = {a[3], a[3]};
     short_pair xy = a3 * b01 + a0 * b32 + a1 * b23 + a2 * b10;
     short_pair zw = a3 * b23 + a0 * b10 - a1 * b01 - a2 * b32;
     memcpy(dst, &xy, sizeof xy);
