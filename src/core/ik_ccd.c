@@ -416,7 +416,11 @@ static void solve_unlimited(ik_chain *chain, const double target_in[3], int max_
  * Each sweep's dependent steps are the p - 1 square roots of the
  * recurrence and one for the last pivot's distance to the target, where
  * the deferred sweep had two per turn and a chain of quaternion products
- * before the next sweep could start. The
+ * before the next sweep could start. The square roots and divisions that
+ * do not wait for each other go two to a vector instruction (SQRTPD,
+ * DIVPD): the |b_i| with r_{p-1}, and 1 / r_i² with 1 / (r_i · r_i (1 +
+ * cos θ_i)) for the middle pivots, 10 divider operations a sweep for p = 4
+ * where there were 16. The
  * link rotations are O(p²) per sweep, so this is for chains of at most
  * SHORT_PIVOTS pivots; a zero distance (an end or a target on a pivot)
  * hands the solve to the general sweep. Same turns in the same order as
@@ -476,6 +480,15 @@ SHORT_INLINE void short_quat_mul(double dst[4], const double a[4], const double 
     short_pair zw = a3 * b23 + a0 * b10 - a1 * b01 - a2 * b32;
     memcpy(dst, &xy, sizeof xy);
     memcpy(dst + 2, &zw, sizeof zw);
+}
+/* element-wise square root of a pair: one SQRTPD for two roots (no errno) */
+SHORT_INLINE short_pair short_sqrt(short_pair v)
+{
+#if defined(__SSE2__)
+    return __builtin_ia32_sqrtpd(v);
+#else
+    return (short_pair){sqrt(v[0]), sqrt(v[1])};
+#endif
 }
 #else
 #define short_quat_mul quat_mul
@@ -583,18 +596,36 @@ SHORT_INLINE void solve_short_p(ik_chain *chain, const double target[3], int max
          * so the dot product does not wait for u_i */
         double at[3] = {0.0, 0.0, 0.0}; /* Z_i - Z_0 */
         double twice_along[SHORT_PIVOTS]; /* 2 c_{i-1}·u_i */
+        double b[SHORT_PIVOTS][3];
+        double q[SHORT_PIVOTS];          /* |b_i|², and r_{p-1}² in q[0] */
+        double root_q[SHORT_PIVOTS], inverse_q[SHORT_PIVOTS];
         bool degenerate = false;
         vec3_scale(u[0], tw, inverse_reach);
+        q[0] = vec3_dot(c[p - 1], c[p - 1]);
         SHORT_UNROLL
         for (int i = 1; i < p; i++) {
             vec3_add(at, at, c[i - 1]);
-            double b[3];
-            vec3_sub(b, tw, at);
-            double bb = vec3_dot(b, b);
-            degenerate |= !(bb >= 1e-24);
-            double inverse_b = sqrt(bb) * (1.0 / bb);
-            twice_along[i] = 2.0 * vec3_dot(c[i - 1], b) * inverse_b;
-            vec3_scale(u[i], b, inverse_b);
+            vec3_sub(b[i], tw, at);
+            q[i] = vec3_dot(b[i], b[i]);
+            degenerate |= !(q[i] >= 1e-24);
+        }
+        /* the roots and reciprocals two at a time (independent of each other) */
+        SHORT_UNROLL
+        for (int i = 0; i < p; i += 2) {
+            short_pair pair = {q[i], q[i + 1 < p ? i + 1 : i]};
+            short_pair root = short_sqrt(pair), inverse = 1.0 / pair;
+            root_q[i] = root[0];
+            inverse_q[i] = inverse[0];
+            if (i + 1 < p) {
+                root_q[i + 1] = root[1];
+                inverse_q[i + 1] = inverse[1];
+            }
+        }
+        SHORT_UNROLL
+        for (int i = 1; i < p; i++) {
+            double inverse_b = root_q[i] * inverse_q[i];
+            twice_along[i] = 2.0 * vec3_dot(c[i - 1], b[i]) * inverse_b;
+            vec3_scale(u[i], b[i], inverse_b);
         }
         /* the distances, end to base, from the links' own lengths (which
          * rounding moves off L_m): the turns below are rotations only when
@@ -603,16 +634,18 @@ SHORT_INLINE void solve_short_p(ik_chain *chain, const double target[3], int max
          * the next there are one product and one sum. A negative x
          * (rounding, r_i ~ 0) gives a NaN r_i, which the zero-distance
          * test catches with the zero. */
+        squared[p - 1] = q[0];
+        r[p - 1] = root_q[0];
+        inverse_x[p - 1] = inverse_q[0];
+        degenerate |= !(r[p - 1] >= 1e-12);
         SHORT_UNROLL
-        for (int i = p - 1; i >= 0; i--) {
-            double x = vec3_dot(c[i], c[i]);
-            if (i < p - 1)
-                x = (x + squared[i + 1]) + r[i + 1] * twice_along[i + 1];
+        for (int i = p - 2; i >= 0; i--) {
+            double x = (vec3_dot(c[i], c[i]) + squared[i + 1]) + r[i + 1] * twice_along[i + 1];
             squared[i] = x;
-            r[i] = sqrt(x);
-            inverse_x[i] = 1.0 / x;
+            r[i] = short_sqrt((short_pair){x, x})[0];
             degenerate |= !(r[i] >= 1e-12);
         }
+        inverse_x[0] = 1.0 / squared[0];
         /* the end's offset a_i from each pivot at its turn (the links are
          * turned only by turns at or before their own pivot, which come
          * after it) and r_i (1 + cos θ_i), θ_i the turn's angle */
@@ -629,6 +662,15 @@ SHORT_INLINE void solve_short_p(ik_chain *chain, const double target[3], int max
             cosine_r[i] = r[i] + vec3_dot(a[i], u[i]);
             /* within 0.01° of a half turn the half vector has no direction */
             degenerate |= !(cosine_r[i] >= 0.5e-8 * r[i]);
+        }
+        /* 1 / r_i² and 1 / (r_i · r_i (1 + cos θ_i)) of the middle pivots, a pair
+         * at a time (the last pivot's and the base's are above) */
+        double across_scale[SHORT_PIVOTS];
+        SHORT_UNROLL
+        for (int i = 1; i < p - 1; i++) {
+            short_pair inverse = 1.0 / (short_pair){squared[i], r[i] * cosine_r[i]};
+            inverse_x[i] = inverse[0];
+            across_scale[i] = inverse[1];
         }
         if (degenerate) {
             /* an end or the target on a pivot (no direction to turn to), or
@@ -654,7 +696,7 @@ SHORT_INLINE void solve_short_p(ik_chain *chain, const double target[3], int max
          * reflections: v + (2 a·v / r) u - (h·v) h / (r (r + a·u)) */
         SHORT_UNROLL
         for (int i = p - 2; i >= 1; i--) {
-            double z = 1.0 / (r[i] * cosine_r[i]), twice = 2.0 * r[i] * inverse_x[i], h[3];
+            double z = across_scale[i], twice = 2.0 * r[i] * inverse_x[i], h[3];
             h[0] = a[i][0] + r[i] * u[i][0];
             h[1] = a[i][1] + r[i] * u[i][1];
             h[2] = a[i][2] + r[i] * u[i][2];
