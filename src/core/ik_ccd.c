@@ -490,26 +490,110 @@ SHORT_INLINE short_pair short_sqrt(short_pair v)
     return (short_pair){sqrt(v[0]), sqrt(v[1])};
 #endif
 }
+
+/* root = (sqrt x0, sqrt x1), inverse = (1 / x0, 1 / x1): one vector square
+ * root and one vector division for independent pairs */
+SHORT_INLINE void short_roots2(double root[2], double inverse[2], double x0, double x1)
+{
+    short_pair x = {x0, x1}, rt = short_sqrt(x), inv = 1.0 / x;
+    memcpy(root, &rt, sizeof rt);
+    memcpy(inverse, &inv, sizeof inv);
+}
+
+/* (1 / x0, 1 / x1) by one vector division */
+SHORT_INLINE void short_inverse2(double inverse[2], double x0, double x1)
+{
+    short_pair inv = 1.0 / (short_pair){x0, x1};
+    memcpy(inverse, &inv, sizeof inv);
+}
+
+/* norm = (sqrt x0, sqrt x1), scale = 1 / norm, as quat_normalize's n and s */
+SHORT_INLINE void short_norms2(double norm[2], double scale[2], double x0, double x1)
+{
+    short_pair n = short_sqrt((short_pair){x0, x1}), s = 1.0 / n;
+    memcpy(norm, &n, sizeof n);
+    memcpy(scale, &s, sizeof s);
+}
+
+/* sqrt(x) without libm's errno branch */
+SHORT_INLINE double short_root(double x)
+{
+    return short_sqrt((short_pair){x, x})[0];
+}
 #else
 #define short_quat_mul quat_mul
+
+SHORT_INLINE void short_roots2(double root[2], double inverse[2], double x0, double x1)
+{
+    root[0] = sqrt(x0);
+    root[1] = sqrt(x1);
+    inverse[0] = 1.0 / x0;
+    inverse[1] = 1.0 / x1;
+}
+
+SHORT_INLINE void short_inverse2(double inverse[2], double x0, double x1)
+{
+    inverse[0] = 1.0 / x0;
+    inverse[1] = 1.0 / x1;
+}
+
+SHORT_INLINE void short_norms2(double norm[2], double scale[2], double x0, double x1)
+{
+    norm[0] = sqrt(x0);
+    norm[1] = sqrt(x1);
+    scale[0] = 1.0 / norm[0];
+    scale[1] = 1.0 / norm[1];
+}
+
+SHORT_INLINE double short_root(double x)
+{
+    return sqrt(x);
+}
 #endif
 
-/* The pose of the working state (G unit, the W_m of any length):
- * body_rotations = G·W_m scaled to unit length, points from them
+/* dst = q · scale, q's norm given; a zero quaternion becomes the identity
+ * (quat_normalize's tail) */
+SHORT_INLINE void short_scale_unit(double dst[4], const double q[4], double norm, double scale)
+{
+    if (norm < 1e-300) {
+        quat_identity(dst);
+        return;
+    }
+    dst[0] = q[0] * scale;
+    dst[1] = q[1] * scale;
+    dst[2] = q[2] * scale;
+    dst[3] = q[3] * scale;
+}
+
+/* The pose of the working state (G and the W_m of any length, W_0 = I):
+ * body_rotations = G·W_m scaled to unit length as quat_normalize does (two
+ * norms to a vector root and division), points from them
  * (Z_{m+1} = Z_m + W_m·(Z0_{m+1} - Z0_m)), the end included. */
 SHORT_INLINE void short_pose(ik_chain *chain, const double g[4], const double (*w)[4],
                              const int p)
 {
+    double q[SHORT_PIVOTS][4], squared[SHORT_PIVOTS];
     SHORT_UNROLL
     for (int m = 0; m < p; m++) {
-        double *q = chain->body_rotations + 4 * m, link[3];
-        if (m == 0) {
-            quat_copy(q, g);
-        } else {
-            quat_mul(q, g, w[m]);
-            quat_normalize(q, q);
-        }
-        quat_rotate(link, q, chain->links0 + 3 * m);
+        if (m == 0)
+            quat_copy(q[0], g);
+        else
+            short_quat_mul(q[m], g, w[m]);
+        squared[m] = q[m][0] * q[m][0] + q[m][1] * q[m][1] + q[m][2] * q[m][2] +
+                     q[m][3] * q[m][3];
+    }
+    SHORT_UNROLL
+    for (int m = 0; m < p; m += 2) {
+        double norm[2], scale[2];
+        short_norms2(norm, scale, squared[m], squared[m + 1 < p ? m + 1 : m]);
+        short_scale_unit(chain->body_rotations + 4 * m, q[m], norm[0], scale[0]);
+        if (m + 1 < p)
+            short_scale_unit(chain->body_rotations + 4 * (m + 1), q[m + 1], norm[1], scale[1]);
+    }
+    SHORT_UNROLL
+    for (int m = 0; m < p; m++) {
+        double link[3];
+        quat_rotate(link, chain->body_rotations + 4 * m, chain->links0 + 3 * m);
         vec3_add(chain->points + 3 * (m + 1), chain->points + 3 * m, link);
     }
 }
@@ -612,8 +696,8 @@ SHORT_INLINE void solve_short_p(ik_chain *chain, const double target[3], int max
         /* the roots and reciprocals two at a time (independent of each other) */
         SHORT_UNROLL
         for (int i = 0; i < p; i += 2) {
-            short_pair pair = {q[i], q[i + 1 < p ? i + 1 : i]};
-            short_pair root = short_sqrt(pair), inverse = 1.0 / pair;
+            double root[2], inverse[2];
+            short_roots2(root, inverse, q[i], q[i + 1 < p ? i + 1 : i]);
             root_q[i] = root[0];
             inverse_q[i] = inverse[0];
             if (i + 1 < p) {
@@ -623,6 +707,7 @@ SHORT_INLINE void solve_short_p(ik_chain *chain, const double target[3], int max
         }
         SHORT_UNROLL
         for (int i = 1; i < p; i++) {
+            /* 2 (c·b) / |b|² is ready before |b|: one product after the root */
             double inverse_b = root_q[i] * inverse_q[i];
             twice_along[i] = 2.0 * vec3_dot(c[i - 1], b[i]) * inverse_b;
             vec3_scale(u[i], b[i], inverse_b);
@@ -642,7 +727,7 @@ SHORT_INLINE void solve_short_p(ik_chain *chain, const double target[3], int max
         for (int i = p - 2; i >= 0; i--) {
             double x = (vec3_dot(c[i], c[i]) + squared[i + 1]) + r[i + 1] * twice_along[i + 1];
             squared[i] = x;
-            r[i] = short_sqrt((short_pair){x, x})[0];
+            r[i] = short_root(x);
             degenerate |= !(r[i] >= 1e-12);
         }
         inverse_x[0] = 1.0 / squared[0];
@@ -668,14 +753,14 @@ SHORT_INLINE void solve_short_p(ik_chain *chain, const double target[3], int max
         double across_scale[SHORT_PIVOTS];
         SHORT_UNROLL
         for (int i = 1; i < p - 1; i++) {
-            short_pair inverse = 1.0 / (short_pair){squared[i], r[i] * cosine_r[i]};
+            double inverse[2];
+            short_inverse2(inverse, squared[i], r[i] * cosine_r[i]);
             inverse_x[i] = inverse[0];
             across_scale[i] = inverse[1];
         }
         if (degenerate) {
             /* an end or the target on a pivot (no direction to turn to), or
              * a near half turn: the general sweep from here */
-            quat_normalize(g, g);
             short_pose(chain, g, w, p);
             result->error = error;
             general_sweeps(chain, target, iteration, max_iterations, tolerance, result);
@@ -724,7 +809,6 @@ SHORT_INLINE void solve_short_p(ik_chain *chain, const double target[3], int max
         pending++;
         if (stop || final) {
             /* the end the output pose has, from the rotations, decides */
-            quat_normalize(g, g);
             short_pose(chain, g, w, p);
             error = vec3_distance(chain->points + 3 * p, target);
             stop = ik_should_stop(error, previous, iteration, tolerance, stall);
