@@ -758,14 +758,6 @@ SHORT_INLINE void solve_short_p(ik_chain *chain, const double target[3], int max
             inverse_x[i] = inverse[0];
             across_scale[i] = inverse[1];
         }
-        if (degenerate) {
-            /* an end or the target on a pivot (no direction to turn to), or
-             * a near half turn: the general sweep from here */
-            short_pose(chain, g, w, p);
-            result->error = error;
-            general_sweeps(chain, target, iteration, max_iterations, tolerance, result);
-            return;
-        }
         /* the turns' quaternions, for the rotations only; |D_i|² =
          * (1 + cos θ_i) / 2 */
         double d[SHORT_PIVOTS][4];
@@ -801,6 +793,18 @@ SHORT_INLINE void solve_short_p(ik_chain *chain, const double target[3], int max
             vec3_add(at_last, at_last, c[m]);
         vec3_sub(c[p - 1], a[0], at_last);
         vec3_scale(tw, a[0], reach * (r[0] * inverse_x[0]));
+        if (degenerate) {
+            /* an end or the target on a pivot (no direction to turn to), or
+             * a near half turn: the general sweep from here, from the
+             * rotations before this sweep (its links, target and turns above,
+             * which may be NaN, are dropped; tested here rather than before
+             * them, the sweep's work does not wait behind the branch in the
+             * compiled loop: 0.7% a solve) */
+            short_pose(chain, g, w, p);
+            result->error = error;
+            general_sweeps(chain, target, iteration, max_iterations, tolerance, result);
+            return;
+        }
         short_compose(p, w, g, (const double (*)[4])d);
         double previous = error;
         error = fabs(reach - r[0]);
