@@ -55,6 +55,11 @@ void ik_chain_free(ik_chain *chain)
     free(chain->moving_roots);
     free(chain->root_translates);
     free(chain->root_rotates);
+    free(chain->changed_kind);
+    free(chain->changed_parent);
+    free(chain->changed_body);
+    free(chain->root_offsets);
+    free(chain->memo_unit_rotations);
     free(chain->global_positions);
     free(chain->global_orientations);
     free(chain->points);
@@ -289,9 +294,24 @@ int ik_chain_new(const bvh_clip *clip, int start_joint, int end_joint, ik_chain 
     chain->moving_roots = malloc((size_t)chain->changed_count * sizeof(int));
     chain->root_translates = malloc((size_t)chain->changed_count * sizeof(bool));
     chain->root_rotates = malloc((size_t)chain->changed_count * sizeof(bool));
-    if (!chain->moving_roots || !chain->root_translates || !chain->root_rotates) {
+    chain->changed_kind = malloc((size_t)chain->changed_count * sizeof *chain->changed_kind);
+    chain->changed_parent = malloc((size_t)chain->changed_count * sizeof(int));
+    chain->changed_body = malloc((size_t)chain->changed_count * sizeof(int));
+    chain->root_offsets = malloc((size_t)chain->changed_count * 3 * sizeof(double));
+    if (!chain->moving_roots || !chain->root_translates || !chain->root_rotates ||
+        !chain->changed_kind || !chain->changed_parent || !chain->changed_body ||
+        !chain->root_offsets) {
         ik_chain_free(chain);
         return bvhd_error_set(err, BVHD_E_NOMEM, 0, 0, "out of memory");
+    }
+    for (int k = 0; k < chain->changed_count; k++) {
+        int j = chain->changed_joints[k], parent = clip->joints[j].parent;
+        chain->changed_parent[k] = parent;
+        chain->changed_body[k] = chain->joint_body[j];
+        chain->changed_kind[k] = parent < 0 ? IK_ROOT
+                                 : k > 0 && parent == chain->changed_joints[k - 1]
+                                     ? IK_AFTER_PREVIOUS
+                                     : IK_OTHER;
     }
     for (int k = 0; k < chain->changed_count; k++) {
         int j = chain->changed_joints[k];
@@ -305,13 +325,15 @@ int ik_chain_new(const bvh_clip *clip, int start_joint, int end_joint, ik_chain 
         chain->moving_roots[r] = j;
         chain->root_translates[r] = axes == 7;
         chain->root_rotates[r] = bvh_joint_rotates_fully(&clip->joints[j]);
+        chain->roots_checked |= !(chain->root_translates[r] && chain->root_rotates[r]);
     }
     int first = chain->local_joints[0], last = chain->local_joints[chain->local_count - 1];
     chain->memo_first = first;
     chain->memo_count = last - first + 1;
     chain->memo_rotations = malloc((size_t)chain->memo_count * 4 * sizeof(double));
     chain->memo_translations = malloc((size_t)chain->memo_count * 3 * sizeof(double));
-    if (!chain->memo_rotations || !chain->memo_translations) {
+    chain->memo_unit_rotations = malloc((size_t)chain->memo_count * 4 * sizeof(double));
+    if (!chain->memo_rotations || !chain->memo_translations || !chain->memo_unit_rotations) {
         ik_chain_free(chain);
         return bvhd_error_set(err, BVHD_E_NOMEM, 0, 0, "out of memory");
     }
@@ -729,6 +751,15 @@ void ik_limit_all(ik_chain *chain)
  * the solve
  * ====================================================================== */
 
+/* q as the output pose has it: quat_normalize'd when |q|² is off 1 by
+ * more than 1e-15, else as it is. */
+static void output_unit(double q[4])
+{
+    double norm2 = q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3];
+    if (fabs(norm2 - 1.0) > 1e-15)
+        quat_normalize(q, q);
+}
+
 /* The chain's state in the input pose: FK of the chain-local joints only
  * (fk_pose's step, parents first), the path length, the points Z0 and the
  * links. Skipped when the pose is the one of the last call (the memo):
@@ -776,7 +807,28 @@ static bool input_state(ik_chain *chain, const double *in_rotations,
         vec3_sub(chain->links0 + 3 * i, chain->points0 + 3 * (i + 1), chain->points0 + 3 * i);
         chain->link_lengths[i] = vec3_length(chain->links0 + 3 * i);
     }
+    /* what the output pose takes from the input pose alone */
+    memcpy(chain->memo_unit_rotations, chain->memo_rotations, count * 4 * sizeof(double));
+    for (size_t k = 0; k < count; k++)
+        output_unit(chain->memo_unit_rotations + 4 * k);
+    for (int k = 0; k < chain->changed_count; k++) {
+        int body = chain->changed_body[k];
+        if (chain->changed_kind[k] == IK_ROOT && body >= 0)
+            vec3_sub(chain->root_offsets + 3 * k,
+                     chain->global_positions + 3 * chain->changed_joints[k],
+                     chain->points0 + 3 * body);
+    }
     return false;
+}
+
+/* out = in for joints from .. to - 1, each rotation as output_unit has it. */
+static void copy_unit_rotations(double *out, const double *in, size_t from, size_t to)
+{
+    if (to <= from)
+        return;
+    memcpy(out + 4 * from, in + 4 * from, (to - from) * 4 * sizeof(double));
+    for (size_t j = from; j < to; j++)
+        output_unit(out + 4 * j);
 }
 
 /* Whether the clamp memo holds the input pose clamped into the limits the
@@ -892,52 +944,53 @@ int ik_solve(ik_chain *chain, const ik_options *options, const double *in_rotati
     }
 
     /* back to a pose: a joint on its parent's body keeps its local rotation
-     * (normalised, as every output rotation is); the changed joints'
-     * frames are turned by their bodies and their local rotations
-     * re-expressed from the new world frames, roots moved with their body */
+     * (normalised, as every output rotation is; the memo's joints' from the
+     * memo); the changed joints' frames are turned by their bodies and
+     * their local rotations re-expressed from the new world frames, roots
+     * moved with their body */
+    size_t first = (size_t)chain->memo_first, count = (size_t)chain->memo_count;
     memcpy(out_translations, in_translations, (size_t)joints * 3 * sizeof(double));
-    memcpy(out_rotations, in_rotations, (size_t)joints * 4 * sizeof(double));
-    for (int j = 0; j < joints; j++) {
-        double *q = out_rotations + 4 * j;
-        double norm2 = q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3];
-        if (fabs(norm2 - 1.0) > 1e-15)
-            quat_normalize(q, q);
-    }
+    copy_unit_rotations(out_rotations, in_rotations, 0, first);
+    memcpy(out_rotations + 4 * first, chain->memo_unit_rotations, count * 4 * sizeof(double));
+    copy_unit_rotations(out_rotations, in_rotations, first + count, (size_t)joints);
     /* changed joints come parents first, and a changed joint's parent is
      * mostly the one before it: its world frame is at hand */
-    int previous = -1;
-    double previous_world[4] = {0.0, 0.0, 0.0, 1.0};
+    double world[2][4]; /* changed joint k's world frame in world[k & 1] */
     for (int k = 0; k < chain->changed_count; k++) {
-        int j = chain->changed_joints[k];
-        double qj[4];
-        ik_frame_world(chain, j, qj);
-        int parent = clip->joints[j].parent;
-        if (parent >= 0 && parent == previous) {
-            double inv[4];
-            quat_conjugate(inv, previous_world);
-            quat_mul(out_rotations + 4 * j, inv, qj);
-            ik_unit_quat(out_rotations + 4 * j, out_rotations + 4 * j);
-        } else if (parent < 0) {
-            ik_unit_quat(out_rotations + 4 * j, qj);
-            int body = chain->joint_body[j];
+        int j = chain->changed_joints[k], body = chain->changed_body[k];
+        double *qj = world[k & 1], *out = out_rotations + 4 * j;
+        const double *q = chain->global_orientations + 4 * j;
+        if (body < 0)
+            quat_copy(qj, q);
+        else
+            quat_mul(qj, chain->body_rotations + 4 * body, q);
+        double inv[4];
+        switch (chain->changed_kind[k]) {
+        case IK_AFTER_PREVIOUS:
+            quat_conjugate(inv, world[(k - 1) & 1]);
+            quat_mul(out, inv, qj);
+            ik_unit_quat(out, out);
+            break;
+        case IK_ROOT:
+            ik_unit_quat(out, qj);
             if (body >= 0) {
                 double rel[3];
-                vec3_sub(rel, chain->global_positions + 3 * j, chain->points0 + 3 * body);
-                quat_rotate(rel, chain->body_rotations + 4 * body, rel);
+                quat_rotate(rel, chain->body_rotations + 4 * body, chain->root_offsets + 3 * k);
                 vec3_add(out_translations + 3 * j, chain->points + 3 * body, rel);
             }
-        } else {
-            double qp[4], inv[4];
-            ik_frame_world(chain, parent, qp);
+            break;
+        default: {
+            double qp[4];
+            ik_frame_world(chain, chain->changed_parent[k], qp);
             quat_conjugate(inv, qp);
-            quat_mul(out_rotations + 4 * j, inv, qj);
-            ik_unit_quat(out_rotations + 4 * j, out_rotations + 4 * j);
+            quat_mul(out, inv, qj);
+            ik_unit_quat(out, out);
+            break;
         }
-        previous = j;
-        quat_copy(previous_world, qj);
+        }
     }
     /* a moved root must have channels that can carry the move */
-    for (int k = 0; k < chain->moving_root_count; k++) {
+    for (int k = 0; chain->roots_checked && k < chain->moving_root_count; k++) {
         int j = chain->moving_roots[k];
         if (chain->root_translates[k] && chain->root_rotates[k])
             continue;

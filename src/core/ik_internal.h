@@ -17,6 +17,9 @@
 #include "ik.h"
 #include "quat.h"
 
+/* ik_chain.changed_kind: how ik_solve re-expresses a changed joint */
+enum { IK_AFTER_PREVIOUS = 0, IK_ROOT = 1, IK_OTHER = 2 };
+
 struct ik_chain {
     const bvh_clip *clip;
     int path_count;          /* joints on the path, base to end */
@@ -37,6 +40,14 @@ struct ik_chain {
     int *moving_roots;       /* and whether their channels can carry that: */
     bool *root_translates;   /* all three position channels */
     bool *root_rotates;      /* a full rotation (bvh_joint_rotates_fully) */
+    bool roots_checked;      /* some moving root lacks one of the two: ik_solve checks them */
+    /* how ik_solve writes each changed joint's local rotation (k: its index
+     * in changed_joints): IK_AFTER_PREVIOUS, its parent is changed joint
+     * k - 1 (whose world frame is at hand); IK_ROOT, a root (moved with its
+     * body when it has one); IK_OTHER, any other parent */
+    unsigned char *changed_kind;
+    int *changed_parent;     /* clip parent of changed joint k */
+    int *changed_body;       /* joint_body of changed joint k */
     double length;           /* path length in the input pose */
 
     /* The input pose the state below was computed from, so a solve on the
@@ -48,6 +59,11 @@ struct ik_chain {
     bool memo_valid;
     double *memo_rotations;      /* memo_count × 4 */
     double *memo_translations;   /* memo_count × 3 */
+    /* derived from the memo'd pose alone, with it: */
+    double *memo_unit_rotations; /* memo_count × 4: the rotations as the output pose has
+                                  * them (quat_normalize'd when |q|² is off 1 by > 1e-15) */
+    double *root_offsets;        /* changed_count × 3: for a changed root on a body, its
+                                  * position relative to the body's pivot, X0 - Z0_body */
 
     /* per-solve scratch, sized at ik_chain_new */
     double *global_positions;    /* joint_count × 3, FK of the input pose (local_joints only) */

@@ -2078,6 +2078,80 @@ static void test_two_bone_pole_side(void **state)
  * main
  * ====================================================================== */
 
+/* A joint off the chain that lies among the chain's joints in clip order
+ * (here X, between the root A and the chain B..C) is inside the range of
+ * the input pose a chain keeps (ik_chain's memo) and whose output
+ * rotations it keeps normalised: every solver, with X's rotation changed
+ * in place between solves (turned, scaled off unit length, by one ulp, and
+ * back), must write X's rotation as the input's, normalised, and exactly
+ * the output of a chain that never solved before. */
+static void test_memo_follows_joints_off_the_chain(void **state)
+{
+    (void)state;
+    bvh_clip *clip = support_parse_text(
+        "HIERARCHY\nROOT A\n{\nOFFSET 0 0 0\nCHANNELS 6 Xposition Yposition Zposition "
+        "Zrotation Xrotation Yrotation\nJOINT X\n{\nOFFSET 1 0 0\nCHANNELS 3 Zrotation "
+        "Xrotation Yrotation\nEnd Site\n{\nOFFSET 1 0 0\n}\n}\nJOINT B\n{\nOFFSET 0 1 0\n"
+        "CHANNELS 3 Zrotation Xrotation Yrotation\nJOINT C\n{\nOFFSET 0 1 0\nCHANNELS 3 "
+        "Zrotation Xrotation Yrotation\nEnd Site\n{\nOFFSET 0 1 0\n}\n}\n}\n}\n"
+        "MOTION\nFrames: 1\nFrame Time: 0.1\n0.1 0.2 0.3 10 20 30 15 -25 5 40 10 -20 5 6 7\n");
+    enum { JOINTS = 6 };
+    assert_int_equal(clip->joint_count, JOINTS);
+    int x = bvh_find_joint(clip, "X"), b = bvh_find_joint(clip, "B");
+    int c_end = bvh_find_joint(clip, "C") + 1;
+    assert_true(x < b);
+    double in_r[4 * JOINTS], in_t[3 * JOINTS], out_r[2][4 * JOINTS], out_t[2][3 * JOINTS];
+    assert_int_equal(bvh_clip_frame_pose(clip, 0, in_r, in_t), 0);
+    double x_rest[4];
+    quat_copy(x_rest, in_r + 4 * x);
+    const double target[3] = {0.9, 1.6, 0.7};
+    for (int solver = 0; solver < IK_TWO_BONE; solver++) {
+        ik_chain *kept;
+        assert_int_equal(ik_chain_new(clip, b, c_end, &kept, NULL), 0);
+        ik_options options = {.solver = (ik_solver)solver, .max_iterations = 30};
+        for (int change = 0; change < 6; change++) {
+            /* 0: the first pose; 1: X turned 20° about z; 2: X scaled by 2;
+             * 3: one ulp of X's w; 4: X back to its first rotation; 5: none */
+            if (change == 1) {
+                const double z_axis[3] = {0.0, 0.0, 1.0};
+                double turn[4];
+                quat_from_axis_angle(turn, z_axis, 20.0 * BVHD_DEG_TO_RAD);
+                quat_mul(in_r + 4 * x, turn, in_r + 4 * x);
+            }
+            if (change == 2)
+                for (int k = 0; k < 4; k++)
+                    in_r[4 * x + k] *= 2.0;
+            if (change == 3)
+                in_r[4 * x + 3] = nextafter(in_r[4 * x + 3], 0.0);
+            if (change == 4)
+                quat_copy(in_r + 4 * x, x_rest);
+            ik_chain *fresh;
+            assert_int_equal(ik_chain_new(clip, b, c_end, &fresh, NULL), 0);
+            ik_result result[2] = {{0}, {0}};
+            assert_int_equal(ik_solve(kept, &options, in_r, in_t, target, out_r[0], out_t[0],
+                                      &result[0], NULL), 0);
+            assert_int_equal(ik_solve(fresh, &options, in_r, in_t, target, out_r[1], out_t[1],
+                                      &result[1], NULL), 0);
+            if (memcmp(out_r[0], out_r[1], sizeof out_r[0]) != 0 ||
+                memcmp(out_t[0], out_t[1], sizeof out_t[0]) != 0 ||
+                result[0].error != result[1].error ||
+                result[0].iterations != result[1].iterations)
+                fail_msg("%s, change %d: the chain that solved the earlier poses differs from a "
+                         "fresh one", ik_solver_name((ik_solver)solver), change);
+            double unit[4];
+            quat_normalize(unit, in_r + 4 * x);
+            double norm2 = vec3_dot(in_r + 4 * x, in_r + 4 * x) + in_r[4 * x + 3] * in_r[4 * x + 3];
+            const double *expect = fabs(norm2 - 1.0) > 1e-15 ? unit : in_r + 4 * x;
+            if (memcmp(out_r[0] + 4 * x, expect, 4 * sizeof(double)) != 0)
+                fail_msg("%s, change %d: X's output rotation is not its input's",
+                         ik_solver_name((ik_solver)solver), change);
+            ik_chain_free(fresh);
+        }
+        ik_chain_free(kept);
+    }
+    bvh_clip_free(clip);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -2100,6 +2174,7 @@ int main(void)
         cmocka_unit_test(test_euler_range_limits_hold),
         cmocka_unit_test(test_limits_hold_when_input_already_reaches),
         cmocka_unit_test(test_two_bone_pole_side),
+        cmocka_unit_test(test_memo_follows_joints_off_the_chain),
     };
     return cmocka_run_group_tests(tests, NULL, free_clip_cache);
 }
