@@ -59,13 +59,13 @@ void ik_chain_free(ik_chain *chain)
     free(chain->changed_parent);
     free(chain->changed_body);
     free(chain->root_offsets);
+    free(chain->changed_identity);
     free(chain->memo_unit_rotations);
     free(chain->global_positions);
     free(chain->global_orientations);
-    free(chain->points);
-    free(chain->points0);
+    free(chain->points); /* and body_rotations, which follow in its block */
+    free(chain->points0); /* and the identities after it */
     free(chain->link_lengths);
-    free(chain->body_rotations);
     free(chain->work);
     free(chain->pivot_limit);
     free(chain->sweep_turns);
@@ -140,10 +140,16 @@ int ik_chain_new(const bvh_clip *clip, int start_joint, int end_joint, ik_chain 
     chain->pivot_parent_frame = malloc(p_max * sizeof(int));
     chain->pivot_child_frame = malloc(p_max * sizeof(int));
     chain->pivot_climbing = malloc(p_max * sizeof(bool));
-    chain->points = malloc((p_max + 1) * 3 * sizeof(double));
-    chain->points0 = malloc((p_max + 1) * 3 * sizeof(double));
+    /* the working state, the points then the body rotations, in one block,
+     * and the state a solve starts from (Z0, then W = I) laid out alike */
+    size_t state_doubles = (p_max + 1) * 3 + p_max * 4;
+    chain->points = malloc(state_doubles * sizeof(double));
+    chain->body_rotations = chain->points ? chain->points + (p_max + 1) * 3 : NULL;
+    chain->points0 = malloc(state_doubles * sizeof(double));
+    if (chain->points0)
+        for (size_t i = 0; i < p_max; i++)
+            quat_identity(chain->points0 + (p_max + 1) * 3 + 4 * i);
     chain->link_lengths = malloc(p_max * sizeof(double));
-    chain->body_rotations = malloc(p_max * 4 * sizeof(double));
     chain->work = malloc((p_max * 12 + 16) * sizeof(double));
     chain->pivot_limit = malloc(p_max * sizeof(ik_limit *));
     chain->sweep_turns = malloc(p_max * 4 * sizeof(double));
@@ -167,6 +173,8 @@ int ik_chain_new(const bvh_clip *clip, int start_joint, int end_joint, ik_chain 
         ik_chain_free(chain);
         return bvhd_error_set(err, BVHD_E_NOMEM, 0, 0, "out of memory");
     }
+    for (size_t i = 0; i < p_max; i++)
+        chain->pivot_limit[i] = NULL; /* any_pivot_limit: none */
     for (int i = 0; i < up_count; i++)
         chain->path[i] = up[i];
     for (int i = 0; i < down_count; i++)
@@ -225,6 +233,7 @@ int ik_chain_new(const bvh_clip *clip, int start_joint, int end_joint, ik_chain 
         segment_body[k] = pivots - 1; /* segment k moves with the last pivot at or before k */
     }
     chain->pivot_count = pivots;
+    chain->state_doubles = (int)((p_max + 1) * 3 + (size_t)pivots * 4);
     if (pivots == 0) {
         free(segment_body);
         ik_chain_free(chain);
@@ -298,9 +307,10 @@ int ik_chain_new(const bvh_clip *clip, int start_joint, int end_joint, ik_chain 
     chain->changed_parent = malloc((size_t)chain->changed_count * sizeof(int));
     chain->changed_body = malloc((size_t)chain->changed_count * sizeof(int));
     chain->root_offsets = malloc((size_t)chain->changed_count * 3 * sizeof(double));
+    chain->changed_identity = malloc((size_t)chain->changed_count * sizeof(bool));
     if (!chain->moving_roots || !chain->root_translates || !chain->root_rotates ||
         !chain->changed_kind || !chain->changed_parent || !chain->changed_body ||
-        !chain->root_offsets) {
+        !chain->root_offsets || !chain->changed_identity) {
         ik_chain_free(chain);
         return bvhd_error_set(err, BVHD_E_NOMEM, 0, 0, "out of memory");
     }
@@ -808,6 +818,11 @@ static bool input_state(ik_chain *chain, const double *in_rotations,
         chain->link_lengths[i] = vec3_length(chain->links0 + 3 * i);
     }
     /* what the output pose takes from the input pose alone */
+    for (int k = 0; k < chain->changed_count; k++) {
+        const double *q = chain->global_orientations + 4 * chain->changed_joints[k];
+        const double identity[4] = {0.0, 0.0, 0.0, 1.0};
+        chain->changed_identity[k] = memcmp(q, identity, sizeof identity) == 0;
+    }
     memcpy(chain->memo_unit_rotations, chain->memo_rotations, count * 4 * sizeof(double));
     for (size_t k = 0; k < count; k++)
         output_unit(chain->memo_unit_rotations + 4 * k);
@@ -819,6 +834,19 @@ static bool input_state(ik_chain *chain, const double *in_rotations,
                      chain->points0 + 3 * body);
     }
     return false;
+}
+
+/* Whether quat_mul(dst, w, I), I = (+0, +0, +0, 1) bit for bit, gives w
+ * itself bit for bit: it does when every component of w is finite and
+ * not zero (each product with +0 is a signed zero, which leaves a sum
+ * with a nonzero term as it is, and w_k · 1 = w_k), which the product of
+ * the four components being finite and nonzero shows (an infinite or NaN
+ * component makes it infinite or NaN, a zero one zero or NaN; an
+ * underflow to zero only sends w to quat_mul). */
+static bool quat_times_identity_is_exact(const double w[4])
+{
+    double product = (w[0] * w[1]) * (w[2] * w[3]);
+    return product != 0.0 && isfinite(product);
 }
 
 /* out = in for joints from .. to - 1, each rotation as output_unit has it. */
@@ -899,19 +927,24 @@ int ik_solve(ik_chain *chain, const ik_options *options, const double *in_rotati
 
     bool same_input = input_state(chain, in_rotations, in_translations);
     int p = chain->pivot_count;
-    memcpy(chain->points, chain->points0, (size_t)(p + 1) * 3 * sizeof(double));
-    for (int i = 0; i < p; i++) {
-        quat_identity(chain->body_rotations + 4 * i);
-        chain->pivot_limit[i] = NULL;
-    }
+    /* Z = Z0 and W = I: one copy of the start state (ik_chain_new) */
+    memcpy(chain->points, chain->points0, (size_t)chain->state_doubles * sizeof(double));
     /* a limit bounds a joint's local rotation; a pivot whose joint cannot
      * rotate (the free start of a climbing path) turns no local rotation
      * of its own, so no limit applies to it */
-    for (int l = 0; l < options->limit_count; l++)
+    if (options->limit_count > 0 || chain->any_pivot_limit) {
+        bool any = false;
         for (int i = 0; i < p; i++)
-            if (options->limits[l].joint == chain->pivot_joint[i] &&
-                bvh_joint_rotates_fully(&clip->joints[chain->pivot_joint[i]]))
-                chain->pivot_limit[i] = &options->limits[l];
+            chain->pivot_limit[i] = NULL;
+        for (int l = 0; l < options->limit_count; l++)
+            for (int i = 0; i < p; i++)
+                if (options->limits[l].joint == chain->pivot_joint[i] &&
+                    bvh_joint_rotates_fully(&clip->joints[chain->pivot_joint[i]])) {
+                    chain->pivot_limit[i] = &options->limits[l];
+                    any = true;
+                }
+        chain->any_pivot_limit = any;
+    }
 
     double tolerance = options->tolerance > 0.0 ? options->tolerance : 1e-3 * chain->length;
     result->tolerance = tolerance;
@@ -919,7 +952,7 @@ int ik_solve(ik_chain *chain, const ik_options *options, const double *in_rotati
     /* the input pose itself may break a limit: clamp it before judging it */
     if (options->limit_count > 0)
         clamp_input(chain, same_input);
-    result->error = ik_end_error(chain, target);
+    result->error = vec3_distance(chain->points + 3 * p, target); /* ik_end_error */
     result->reached = result->error <= tolerance;
 
     switch (options->solver) {
@@ -962,6 +995,9 @@ int ik_solve(ik_chain *chain, const ik_options *options, const double *in_rotati
         const double *q = chain->global_orientations + 4 * j;
         if (body < 0)
             quat_copy(qj, q);
+        else if (chain->changed_identity[k] &&
+                 quat_times_identity_is_exact(chain->body_rotations + 4 * body))
+            quat_copy(qj, chain->body_rotations + 4 * body);
         else
             quat_mul(qj, chain->body_rotations + 4 * body, q);
         double inv[4];

@@ -64,17 +64,22 @@ struct ik_chain {
                                   * them (quat_normalize'd when |q|² is off 1 by > 1e-15) */
     double *root_offsets;        /* changed_count × 3: for a changed root on a body, its
                                   * position relative to the body's pivot, X0 - Z0_body */
+    bool *changed_identity;      /* changed_count: its world frame Q is (+0, +0, +0, 1)
+                                  * bit for bit (a rest pose), so W·Q is mostly W itself */
 
     /* per-solve scratch, sized at ik_chain_new */
     double *global_positions;    /* joint_count × 3, FK of the input pose (local_joints only) */
     double *global_orientations; /* joint_count × 4 (local_joints only) */
-    double *points;              /* (p + 1) × 3: Z, current */
-    double *points0;             /* (p + 1) × 3: Z0, input pose */
+    double *points;              /* (p + 1) × 3: Z, current (body_rotations follow it) */
+    double *points0;             /* (p + 1) × 3: Z0, input pose, laid out like points and
+                                  * followed by p identities: the state a solve starts from */
+    int state_doubles;           /* doubles from points to the end of body_rotations */
     double *link_lengths;        /* p: |Z0_{i+1} - Z0_i| */
     double *links0;              /* p × 3: Z0_{i+1} - Z0_i */
     double *body_rotations;      /* p × 4: W_i */
     double *work;                /* solver scratch: 12 × p doubles */
     const ik_limit **pivot_limit;/* p: the limit on each pivot's joint, or NULL */
+    bool any_pivot_limit;        /* some pivot_limit is set (else all are NULL) */
 
     /* tan(angle / 2) of each pivot's frame-limit swing bounds (min e1, max
      * e1, min e2, max e2), kept with the degrees they came from (compared
