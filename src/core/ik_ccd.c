@@ -210,6 +210,11 @@ void ik_ccd_use_reference(ik_chain *chain, bool reference)
     chain->reference_sweep = reference;
 }
 
+void ik_ccd_use_portable(ik_chain *chain, bool portable)
+{
+    chain->portable_short = portable;
+}
+
 void ik_ccd_sweep(ik_chain *chain, const double target[3])
 {
     if (chain->reference_sweep) {
@@ -850,6 +855,38 @@ static void solve_short(ik_chain *chain, const double target[3], int max_iterati
     }
 }
 
+/* The same solve on x86-64 CPUs with FMA (chosen at run time, as fk_block.c
+ * chooses its kernels): compiled for AVX2 and FMA with floating-point
+ * contraction on, so each a·b + c of the sweep is one fused step, one
+ * rounding, and the dependent chain from one sweep's roots to the next
+ * sweep's is shorter. Results differ from the portable build's in the
+ * last bits only (the tests of test_ik_ccd.c hold for both). GCC only: the
+ * contraction is asked for by the optimize attribute. */
+#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__)
+#define SHORT_FMA 1
+__attribute__((target("avx2,fma"), optimize("fp-contract=fast", "expensive-optimizations")))
+static void solve_short_fma(ik_chain *chain, const double target[3], int max_iterations,
+                            double tolerance, ik_result *result)
+{
+    switch (chain->pivot_count) {
+#define SHORT_CASE(n)                                                                      \
+    case n:                                                                                \
+        solve_short_p(chain, target, max_iterations, tolerance, result, n);                \
+        return;
+        SHORT_CASE(1) SHORT_CASE(2) SHORT_CASE(3) SHORT_CASE(4)
+        SHORT_CASE(5) SHORT_CASE(6) SHORT_CASE(7) SHORT_CASE(8)
+#undef SHORT_CASE
+    default:
+        return;
+    }
+}
+
+static bool short_fma_supported(void)
+{
+    return __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
+}
+#endif
+
 void ik_solve_ccd(ik_chain *chain, const ik_options *options, const double target[3],
                   int max_iterations, double tolerance, ik_result *result)
 {
@@ -859,6 +896,12 @@ void ik_solve_ccd(ik_chain *chain, const ik_options *options, const double targe
     for (int i = 0; i < chain->pivot_count; i++)
         limited |= chain->pivot_limit[i] != NULL;
     if (!limited && !chain->reference_sweep && chain->pivot_count <= SHORT_PIVOTS) {
+#ifdef SHORT_FMA
+        if (!chain->portable_short && short_fma_supported()) {
+            solve_short_fma(chain, target, max_iterations, tolerance, result);
+            return;
+        }
+#endif
         solve_short(chain, target, max_iterations, tolerance, result);
         return;
     }

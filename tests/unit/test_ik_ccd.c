@@ -64,6 +64,11 @@ static double rotation_angle_deg(const double a[4], const double b[4])
     return 2.0 * atan2(vec3_length(d), fabs(d[3])) * BVHD_RAD_TO_DEG;
 }
 
+/* The comparisons' short solves in the portable build
+ * (ik_ccd_use_portable), not the one chosen for the CPU; main runs every
+ * test both ways. */
+static bool portable_build;
+
 static int compare_clip(const bvh_clip *clip, const char *name, void *context)
 {
     comparison *total = context;
@@ -93,6 +98,7 @@ static int compare_clip(const bvh_clip *clip, const char *name, void *context)
             continue;
         assert_int_equal(ik_chain_new(clip, start, end, &chain[1], NULL), 0);
         ik_ccd_use_reference(chain[1], true);
+        ik_ccd_use_portable(chain[0], portable_build);
         for (int t = 0; t < TARGETS_PER_CHAIN; t++) {
             int frame = (int)(support_random_unit(&seed) * clip->frame_count);
             assert_int_equal(bvh_clip_frame_pose(clip, frame, in_r, in_t), 0);
@@ -267,6 +273,7 @@ static void test_short_chain_handovers_match_eager_sweep(void **state)
     for (int s = 0; s < 2; s++)
         assert_int_equal(ik_chain_new(clip, 0, JOINTS - 1, &chain[s], NULL), 0);
     ik_ccd_use_reference(chain[1], true);
+    ik_ccd_use_portable(chain[0], portable_build);
     double in_r[4 * JOINTS], in_t[3 * JOINTS], out_r[2][4 * JOINTS], out_t[2][3 * JOINTS];
     double pos[2][3 * JOINTS], ori[4 * JOINTS];
     assert_int_equal(bvh_clip_frame_pose(clip, 0, in_r, in_t), 0);
@@ -352,6 +359,7 @@ static void test_short_chain_every_length_and_budget(void **state)
             assert_int_equal(ik_chain_new(clip, 0, joints - 1, &chain[s], NULL), 0);
         assert_int_equal(ik_chain_pivot_count(chain[0]), p);
         ik_ccd_use_reference(chain[1], true);
+        ik_ccd_use_portable(chain[0], portable_build);
         double *block = malloc((size_t)joints * (4 + 3 + 2 * (4 + 3) + 2 * 3 + 4) * sizeof(double));
         assert_non_null(block);
         double *in_r = block, *in_t = in_r + 4 * joints;
@@ -581,5 +589,10 @@ int main(void)
         cmocka_unit_test(test_same_pose_memo_is_exact),
         cmocka_unit_test(test_limited_memo_is_exact),
     };
-    return cmocka_run_group_tests(tests, NULL, NULL);
+    /* the short solve as the CPU gets it (its FMA build where the CPU has
+     * FMA), then its portable build */
+    int failed = cmocka_run_group_tests_name("short solve as chosen for this CPU", tests, NULL, NULL);
+    portable_build = true;
+    failed += cmocka_run_group_tests_name("short solve, portable build", tests, NULL, NULL);
+    return failed;
 }
