@@ -64,22 +64,33 @@ CMOCKA_CFLAGS = $(shell pkg-config --cflags cmocka 2>/dev/null)
 CMOCKA_LIBS   = $(shell pkg-config --libs cmocka 2>/dev/null)
 
 # ---- object rules: one tree per flavour (rel = optimised, san = sanitized)
+# FILE_CFLAGS: flags of one source file (set per object below)
 $(BUILD)/rel/%.o: %.c | deps
 	@mkdir -p $(dir $@)
 	@$(if $(Q),echo "  CC      $<")
-	$(Q)$(CC) $(WARN) $(OPT) $(PKG_CFLAGS) -Isrc -MMD -MP -c $< -o $@
+	$(Q)$(CC) $(WARN) $(OPT) $(FILE_CFLAGS) $(PKG_CFLAGS) -Isrc -MMD -MP -c $< -o $@
 $(BUILD)/san/%.o: %.c | test-deps
 	@mkdir -p $(dir $@)
 	@$(if $(Q),echo "  CC san  $<")
-	$(Q)$(CC) $(WARN) $(SAN) $(PKG_CFLAGS) $(CMOCKA_CFLAGS) -Isrc -MMD -MP -c $< -o $@
+	$(Q)$(CC) $(WARN) $(SAN) $(FILE_CFLAGS) $(PKG_CFLAGS) $(CMOCKA_CFLAGS) -Isrc -MMD -MP -c $< -o $@
 
 rel_objs = $(patsubst %.c,$(BUILD)/rel/%.o,$(1))
 san_objs = $(patsubst %.c,$(BUILD)/san/%.o,$(1))
 tsan_objs = $(patsubst %.c,$(BUILD)/tsan/%.o,$(1))
+
+# ik_ccd.c: the short solve's FMA instance (solve_short_fma, taken where the
+# CPU has FMA) is there for its fused multiply-adds, and -std=c11 turns
+# contraction off; at -O1 (the sanitizer build) GCC also needs
+# -fexpensive-optimizations to form them, so that the unit tests test
+# fused arithmetic. The rest of the file is built for the baseline target,
+# which has no FMA to contract into (clang: ik_ccd.c has no FMA instance).
+CC_IS_GCC := $(shell $(CC) -v 2>&1 | grep -q '^gcc version' && echo yes)
+$(call rel_objs,src/core/ik_ccd.c) $(call san_objs,src/core/ik_ccd.c) $(call tsan_objs,src/core/ik_ccd.c): \
+    FILE_CFLAGS := $(if $(CC_IS_GCC),-ffp-contract=fast -fexpensive-optimizations)
 $(BUILD)/tsan/%.o: %.c | deps
 	@mkdir -p $(dir $@)
 	@$(if $(Q),echo "  CC tsan $<")
-	$(Q)$(CC) $(WARN) $(TSAN) $(PKG_CFLAGS) -Isrc -MMD -MP -c $< -o $@
+	$(Q)$(CC) $(WARN) $(TSAN) $(FILE_CFLAGS) $(PKG_CFLAGS) -Isrc -MMD -MP -c $< -o $@
 
 # ---- the program -------------------------------------------------------------
 $(BUILD)/bvhd: $(call rel_objs,$(CORE_SRC) $(API_SRC) $(SERVER_SRC) $(CLI_SRC))

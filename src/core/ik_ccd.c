@@ -856,15 +856,17 @@ static void solve_short(ik_chain *chain, const double target[3], int max_iterati
 }
 
 /* The same solve on x86-64 CPUs with FMA (chosen at run time, as fk_block.c
- * chooses its kernels): compiled for AVX2 and FMA with floating-point
- * contraction on, so each a·b + c of the sweep is one fused step, one
- * rounding, and the dependent chain from one sweep's roots to the next
- * sweep's is shorter. Results differ from the portable build's in the
- * last bits only (the tests of test_ik_ccd.c hold for both). GCC only: the
- * contraction is asked for by the optimize attribute. */
+ * chooses its kernels): compiled for AVX2 and FMA, with floating-point
+ * contraction on for this file (the Makefile's FILE_CFLAGS of ik_ccd.c:
+ * -ffp-contract=fast, which changes nothing in the code for the baseline
+ * target, since it has no FMA to contract into), so each a·b + c of the
+ * sweep is one fused step with one rounding, and the dependent chain from
+ * one sweep's roots to the next sweep's is shorter. Results differ from
+ * the portable build's in the last bits only (the tests of test_ik_ccd.c
+ * hold for both). GCC only, the compiler the Makefile's flags are for. */
 #if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__)
 #define SHORT_FMA 1
-__attribute__((target("avx2,fma"), optimize("fp-contract=fast", "expensive-optimizations")))
+__attribute__((target("avx2,fma")))
 static void solve_short_fma(ik_chain *chain, const double target[3], int max_iterations,
                             double tolerance, ik_result *result)
 {
