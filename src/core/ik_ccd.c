@@ -837,22 +837,27 @@ SHORT_INLINE void solve_short_p(ik_chain *chain, const double target[3], int max
     result->reached = error <= tolerance;
 }
 
-/* One copy of solve_short_p per chain length, 1 .. SHORT_PIVOTS pivots
- * (ik_chain_new makes no chain of none). */
+/* The body of solve_short and of its FMA twin: one inlined copy of
+ * solve_short_p per chain length, 1 .. SHORT_PIVOTS pivots (ik_chain_new
+ * makes no chain of none). */
+#define SHORT_BY_LENGTH()                                                                  \
+    switch (chain->pivot_count) {                                                          \
+    case 1: solve_short_p(chain, target, max_iterations, tolerance, result, 1); return;   \
+    case 2: solve_short_p(chain, target, max_iterations, tolerance, result, 2); return;   \
+    case 3: solve_short_p(chain, target, max_iterations, tolerance, result, 3); return;   \
+    case 4: solve_short_p(chain, target, max_iterations, tolerance, result, 4); return;   \
+    case 5: solve_short_p(chain, target, max_iterations, tolerance, result, 5); return;   \
+    case 6: solve_short_p(chain, target, max_iterations, tolerance, result, 6); return;   \
+    case 7: solve_short_p(chain, target, max_iterations, tolerance, result, 7); return;   \
+    case 8: solve_short_p(chain, target, max_iterations, tolerance, result, 8); return;   \
+    default: return;                                                                       \
+    }
+
+/* The short solve for the baseline target. */
 static void solve_short(ik_chain *chain, const double target[3], int max_iterations,
                         double tolerance, ik_result *result)
 {
-    switch (chain->pivot_count) {
-#define SHORT_CASE(n)                                                                      \
-    case n:                                                                                \
-        solve_short_p(chain, target, max_iterations, tolerance, result, n);                \
-        return;
-        SHORT_CASE(1) SHORT_CASE(2) SHORT_CASE(3) SHORT_CASE(4)
-        SHORT_CASE(5) SHORT_CASE(6) SHORT_CASE(7) SHORT_CASE(8)
-#undef SHORT_CASE
-    default:
-        return;
-    }
+    SHORT_BY_LENGTH();
 }
 
 /* The same solve on x86-64 CPUs with FMA (chosen at run time, as fk_block.c
@@ -870,17 +875,7 @@ __attribute__((target("avx2,fma")))
 static void solve_short_fma(ik_chain *chain, const double target[3], int max_iterations,
                             double tolerance, ik_result *result)
 {
-    switch (chain->pivot_count) {
-#define SHORT_CASE(n)                                                                      \
-    case n:                                                                                \
-        solve_short_p(chain, target, max_iterations, tolerance, result, n);                \
-        return;
-        SHORT_CASE(1) SHORT_CASE(2) SHORT_CASE(3) SHORT_CASE(4)
-        SHORT_CASE(5) SHORT_CASE(6) SHORT_CASE(7) SHORT_CASE(8)
-#undef SHORT_CASE
-    default:
-        return;
-    }
+    SHORT_BY_LENGTH();
 }
 
 static bool short_fma_supported(void)

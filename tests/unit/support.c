@@ -257,3 +257,29 @@ void support_locals_free(support_locals *locals)
     locals->rotations = NULL;
     locals->translations = NULL;
 }
+
+bool support_kept_solves_as_new(const bvh_clip *clip, ik_chain *kept, int start, int end,
+                                const ik_options *options, const double *in_rotations,
+                                const double *in_translations, const double target[3],
+                                double *out_rotations, double *out_translations,
+                                ik_result results[2])
+{
+    size_t joints = (size_t)clip->joint_count;
+    double *fresh_out = malloc(joints * 7 * sizeof(double));
+    assert_non_null(fresh_out);
+    ik_chain *fresh;
+    assert_int_equal(ik_chain_new(clip, start, end, &fresh, NULL), 0);
+    memset(results, 0, 2 * sizeof results[0]);
+    assert_int_equal(ik_solve(kept, options, in_rotations, in_translations, target, out_rotations,
+                              out_translations, &results[0], NULL), 0);
+    assert_int_equal(ik_solve(fresh, options, in_rotations, in_translations, target, fresh_out,
+                              fresh_out + 4 * joints, &results[1], NULL), 0);
+    bool same = memcmp(out_rotations, fresh_out, joints * 4 * sizeof(double)) == 0 &&
+                memcmp(out_translations, fresh_out + 4 * joints, joints * 3 * sizeof(double)) == 0 &&
+                results[0].error == results[1].error &&
+                results[0].iterations == results[1].iterations &&
+                ik_chain_length(kept) == ik_chain_length(fresh);
+    ik_chain_free(fresh);
+    free(fresh_out);
+    return same;
+}

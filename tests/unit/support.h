@@ -20,6 +20,7 @@
 #include <math.h>
 
 #include "core/bvh.h"
+#include "core/ik.h"
 
 /* Read the whole file at `path` into a new NUL-terminated buffer (caller
  * frees with free()); *length_out receives the byte count without the NUL.
@@ -113,5 +114,17 @@ typedef struct {
 } support_locals;
 support_locals support_clip_locals(const bvh_clip *clip);
 void support_locals_free(support_locals *locals);
+
+/* The memo tests' check: solve with `kept` (a chain that solved other poses
+ * or limits before) into out_rotations / out_translations, and with a new
+ * chain of the same clip from `start` to `end`, and compare to the byte:
+ * true when the two outputs (every joint of the clip), errors, iteration
+ * counts and chain lengths agree. results[0] is kept's, results[1] the new
+ * chain's. Fails the running test when a solve fails or memory runs out. */
+bool support_kept_solves_as_new(const bvh_clip *clip, ik_chain *kept, int start, int end,
+                                const ik_options *options, const double *in_rotations,
+                                const double *in_translations, const double target[3],
+                                double *out_rotations, double *out_translations,
+                                ik_result results[2]);
 
 #endif

@@ -2100,7 +2100,7 @@ static void test_memo_follows_joints_off_the_chain(void **state)
     int x = bvh_find_joint(clip, "X"), b = bvh_find_joint(clip, "B");
     int c_end = bvh_find_joint(clip, "C") + 1;
     assert_true(x < b);
-    double in_r[4 * JOINTS], in_t[3 * JOINTS], out_r[2][4 * JOINTS], out_t[2][3 * JOINTS];
+    double in_r[4 * JOINTS], in_t[3 * JOINTS], out_r[4 * JOINTS], out_t[3 * JOINTS];
     assert_int_equal(bvh_clip_frame_pose(clip, 0, in_r, in_t), 0);
     double x_rest[4];
     quat_copy(x_rest, in_r + 4 * x);
@@ -2125,27 +2125,18 @@ static void test_memo_follows_joints_off_the_chain(void **state)
                 in_r[4 * x + 3] = nextafter(in_r[4 * x + 3], 0.0);
             if (change == 4)
                 quat_copy(in_r + 4 * x, x_rest);
-            ik_chain *fresh;
-            assert_int_equal(ik_chain_new(clip, b, c_end, &fresh, NULL), 0);
-            ik_result result[2] = {{0}, {0}};
-            assert_int_equal(ik_solve(kept, &options, in_r, in_t, target, out_r[0], out_t[0],
-                                      &result[0], NULL), 0);
-            assert_int_equal(ik_solve(fresh, &options, in_r, in_t, target, out_r[1], out_t[1],
-                                      &result[1], NULL), 0);
-            if (memcmp(out_r[0], out_r[1], sizeof out_r[0]) != 0 ||
-                memcmp(out_t[0], out_t[1], sizeof out_t[0]) != 0 ||
-                result[0].error != result[1].error ||
-                result[0].iterations != result[1].iterations)
+            ik_result result[2];
+            if (!support_kept_solves_as_new(clip, kept, b, c_end, &options, in_r, in_t, target,
+                                            out_r, out_t, result))
                 fail_msg("%s, change %d: the chain that solved the earlier poses differs from a "
                          "fresh one", ik_solver_name((ik_solver)solver), change);
             double unit[4];
             quat_normalize(unit, in_r + 4 * x);
             double norm2 = vec3_dot(in_r + 4 * x, in_r + 4 * x) + in_r[4 * x + 3] * in_r[4 * x + 3];
             const double *expect = fabs(norm2 - 1.0) > 1e-15 ? unit : in_r + 4 * x;
-            if (memcmp(out_r[0] + 4 * x, expect, 4 * sizeof(double)) != 0)
+            if (memcmp(out_r + 4 * x, expect, 4 * sizeof(double)) != 0)
                 fail_msg("%s, change %d: X's output rotation is not its input's",
                          ik_solver_name((ik_solver)solver), change);
-            ik_chain_free(fresh);
         }
         ik_chain_free(kept);
     }

@@ -455,7 +455,7 @@ static void test_same_pose_memo_is_exact(void **state)
     assert_int_equal(clip->joint_count, JOINTS);
     int b = bvh_find_joint(clip, "B"), c_end = bvh_find_joint(clip, "C") + 1;
     int d = bvh_find_joint(clip, "D");
-    double in_r[4 * JOINTS], in_t[3 * JOINTS], out_r[2][4 * JOINTS], out_t[2][3 * JOINTS];
+    double in_r[4 * JOINTS], in_t[3 * JOINTS], out_r[4 * JOINTS], out_t[3 * JOINTS];
     assert_int_equal(bvh_clip_frame_pose(clip, 0, in_r, in_t), 0);
     const double target[3] = {0.9, 1.6, 0.7};
     for (int solver = 0; solver < IK_TWO_BONE; solver++) {
@@ -480,22 +480,12 @@ static void test_same_pose_memo_is_exact(void **state)
                 quat_from_axis_angle(turn, z_axis, 30.0 * BVHD_DEG_TO_RAD);
                 quat_mul(in_r + 4 * d, turn, in_r + 4 * d);
             }
-            ik_chain *fresh;
-            assert_int_equal(ik_chain_new(clip, b, c_end, &fresh, NULL), 0);
-            ik_result result[2] = {{0}, {0}};
-            assert_int_equal(ik_solve(kept, &options, in_r, in_t, target, out_r[0], out_t[0],
-                                      &result[0], NULL), 0);
-            assert_int_equal(ik_solve(fresh, &options, in_r, in_t, target, out_r[1], out_t[1],
-                                      &result[1], NULL), 0);
-            if (memcmp(out_r[0], out_r[1], sizeof out_r[0]) != 0 ||
-                memcmp(out_t[0], out_t[1], sizeof out_t[0]) != 0 ||
-                result[0].error != result[1].error ||
-                result[0].iterations != result[1].iterations ||
-                ik_chain_length(kept) != ik_chain_length(fresh))
+            ik_result result[2];
+            if (!support_kept_solves_as_new(clip, kept, b, c_end, &options, in_r, in_t, target,
+                                            out_r, out_t, result))
                 fail_msg("%s, change %d: the chain that solved the earlier poses differs from a "
                          "fresh one (error %.17g vs %.17g)", ik_solver_name((ik_solver)solver),
                          change, result[0].error, result[1].error);
-            ik_chain_free(fresh);
         }
         ik_chain_free(kept);
     }
@@ -521,7 +511,7 @@ static void test_limited_memo_is_exact(void **state)
     assert_int_equal(clip->joint_count, JOINTS);
     int b = bvh_find_joint(clip, "B"), c = bvh_find_joint(clip, "C");
     int e = bvh_find_joint(clip, "E"), end = e + 1;
-    double in_r[4 * JOINTS], in_t[3 * JOINTS], out_r[2][4 * JOINTS], out_t[2][3 * JOINTS];
+    double in_r[4 * JOINTS], in_t[3 * JOINTS], out_r[4 * JOINTS], out_t[3 * JOINTS];
     assert_int_equal(bvh_clip_frame_pose(clip, 0, in_r, in_t), 0);
     const double target[3] = {0.9, 2.1, 0.7};
     /* C: a swing/twist frame (the input pose breaks it), E: a cone */
@@ -558,21 +548,12 @@ static void test_limited_memo_is_exact(void **state)
                 limits[0].twist_min_deg = -3;
                 limits[0].twist_max_deg = 2;
             }
-            ik_chain *fresh;
-            assert_int_equal(ik_chain_new(clip, b, end, &fresh, NULL), 0);
-            ik_result result[2] = {{0}, {0}};
-            assert_int_equal(ik_solve(kept, &options, in_r, in_t, target, out_r[0], out_t[0],
-                                      &result[0], NULL), 0);
-            assert_int_equal(ik_solve(fresh, &options, in_r, in_t, target, out_r[1], out_t[1],
-                                      &result[1], NULL), 0);
-            if (memcmp(out_r[0], out_r[1], sizeof out_r[0]) != 0 ||
-                memcmp(out_t[0], out_t[1], sizeof out_t[0]) != 0 ||
-                result[0].error != result[1].error ||
-                result[0].iterations != result[1].iterations)
+            ik_result result[2];
+            if (!support_kept_solves_as_new(clip, kept, b, end, &options, in_r, in_t, target,
+                                            out_r, out_t, result))
                 fail_msg("%s, change %d: the chain that solved with earlier limits differs from "
                          "a fresh one (error %.17g vs %.17g)", ik_solver_name((ik_solver)solver),
                          change, result[0].error, result[1].error);
-            ik_chain_free(fresh);
         }
         ik_chain_free(kept);
     }
