@@ -75,6 +75,7 @@ static int find_route(const char *url, char *scratch, size_t size, const char **
         if (url_match(routes[i].pattern, url, scratch, size, params, HTTP_MAX_PARAMS))
             return i;
     }
+    params[0] = params[1] = NULL; /* no capture of a pattern that did not match */
     return -1;
 }
 
