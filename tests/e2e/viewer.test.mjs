@@ -216,7 +216,15 @@ describe('browser viewer', { skip, timeout: 120000 }, () => {
     assert.ok(Math.abs(after.transport.t - target / 30) < 1e-3, `t = ${after.transport.t}`);
     assert.match(after.label, new RegExp(`frame ${target} / 119 · ${(target / 30).toFixed(3)} s`));
     assert.ok(distance(before.positions[5], after.positions[5]) > 1, 'the left toe moved');
-    const scrubbed = await shoot('03-after-scrub');
+    // the drawn frame reaches the page's pixels with the compositor's next
+    // frame, which a screenshot can precede (once in a clean-clone run both
+    // shots were the old frame while the state already held the new one):
+    // shoot again until it shows, for 2 s at most
+    let scrubbed = await shoot('03-after-scrub');
+    for (let tries = 0; tries < 20 && changedPixels(paused, scrubbed) <= 200; tries++) {
+      await page.waitForTimeout(100);
+      scrubbed = await shoot('03-after-scrub');
+    }
     assert.ok(changedPixels(paused, scrubbed) > 200, 'the picture changed');
 
     // a click on the track a quarter of the way along
