@@ -77,8 +77,7 @@ void ik_chain_free(ik_chain *chain)
     free(chain->limit_tan_valid);
     free(chain->clamp_limited);
     free(chain->clamp_limits);
-    free(chain->clamp_points);
-    free(chain->clamp_rotations);
+    free(chain->clamp_state);
     free(chain);
 }
 
@@ -159,11 +158,10 @@ int ik_chain_new(const bvh_clip *clip, int start_joint, int end_joint, ik_chain 
     chain->limit_tan_valid = calloc(p_max, sizeof(bool));
     chain->clamp_limited = malloc(p_max * sizeof(bool));
     chain->clamp_limits = malloc(p_max * sizeof(ik_limit));
-    chain->clamp_points = malloc((p_max + 1) * 3 * sizeof(double));
-    chain->clamp_rotations = malloc(p_max * 4 * sizeof(double));
+    chain->clamp_state = malloc(state_doubles * sizeof(double));
     if (!chain->limit_tan_degrees || !chain->limit_tans || !chain->limit_tan_valid ||
-        !chain->clamp_limited || !chain->clamp_limits || !chain->clamp_points ||
-        !chain->clamp_rotations || !chain->sweep_turns || !chain->links0 || !chain->path || !chain->joint_body || !chain->global_positions ||
+        !chain->clamp_limited || !chain->clamp_limits || !chain->clamp_state ||
+        !chain->sweep_turns || !chain->links0 || !chain->path || !chain->joint_body || !chain->global_positions ||
         !chain->global_orientations || !chain->pivot_joint || !chain->pivot_parent_frame ||
         !chain->pivot_child_frame || !chain->pivot_climbing || !chain->points ||
         !chain->points0 || !chain->link_lengths || !chain->body_rotations || !chain->work ||
@@ -335,7 +333,7 @@ int ik_chain_new(const bvh_clip *clip, int start_joint, int end_joint, ik_chain 
         chain->moving_roots[r] = j;
         chain->root_translates[r] = axes == 7;
         chain->root_rotates[r] = bvh_joint_rotates_fully(&clip->joints[j]);
-        chain->roots_checked |= !(chain->root_translates[r] && chain->root_rotates[r]);
+        chain->roots_need_check |= !(chain->root_translates[r] && chain->root_rotates[r]);
     }
     int first = chain->local_joints[0], last = chain->local_joints[chain->local_count - 1];
     chain->memo_first = first;
@@ -770,6 +768,16 @@ static void output_unit(double q[4])
         quat_normalize(q, q);
 }
 
+/* out = in for joints from .. to - 1, each rotation as output_unit has it. */
+static void copy_unit_rotations(double *out, const double *in, size_t from, size_t to)
+{
+    if (to <= from)
+        return;
+    memcpy(out + 4 * from, in + 4 * from, (to - from) * 4 * sizeof(double));
+    for (size_t j = from; j < to; j++)
+        output_unit(out + 4 * j);
+}
+
 /* The chain's state in the input pose: FK of the chain-local joints only
  * (fk_pose's step, parents first), the path length, the points Z0 and the
  * links. Skipped when the pose is the one of the last call (the memo):
@@ -823,9 +831,7 @@ static bool input_state(ik_chain *chain, const double *in_rotations,
         const double identity[4] = {0.0, 0.0, 0.0, 1.0};
         chain->changed_identity[k] = memcmp(q, identity, sizeof identity) == 0;
     }
-    memcpy(chain->memo_unit_rotations, chain->memo_rotations, count * 4 * sizeof(double));
-    for (size_t k = 0; k < count; k++)
-        output_unit(chain->memo_unit_rotations + 4 * k);
+    copy_unit_rotations(chain->memo_unit_rotations, chain->memo_rotations, 0, count);
     for (int k = 0; k < chain->changed_count; k++) {
         int body = chain->changed_body[k];
         if (chain->changed_kind[k] == IK_ROOT && body >= 0)
@@ -849,16 +855,6 @@ static bool quat_times_identity_is_exact(const double w[4])
     return product != 0.0 && isfinite(product);
 }
 
-/* out = in for joints from .. to - 1, each rotation as output_unit has it. */
-static void copy_unit_rotations(double *out, const double *in, size_t from, size_t to)
-{
-    if (to <= from)
-        return;
-    memcpy(out + 4 * from, in + 4 * from, (to - from) * 4 * sizeof(double));
-    for (size_t j = from; j < to; j++)
-        output_unit(out + 4 * j);
-}
-
 /* Whether the clamp memo holds the input pose clamped into the limits the
  * pivots have now. */
 static bool clamp_memo_fits(const ik_chain *chain)
@@ -880,11 +876,9 @@ static bool clamp_memo_fits(const ik_chain *chain)
 static void clamp_input(ik_chain *chain, bool same_input)
 {
     int p = chain->pivot_count;
-    size_t point_bytes = (size_t)(p + 1) * 3 * sizeof(double);
-    size_t rotation_bytes = (size_t)p * 4 * sizeof(double);
+    size_t state_bytes = (size_t)chain->state_doubles * sizeof(double);
     if (same_input && clamp_memo_fits(chain)) {
-        memcpy(chain->points, chain->clamp_points, point_bytes);
-        memcpy(chain->body_rotations, chain->clamp_rotations, rotation_bytes);
+        memcpy(chain->points, chain->clamp_state, state_bytes);
         return;
     }
     ik_limit_all(chain);
@@ -893,8 +887,7 @@ static void clamp_input(ik_chain *chain, bool same_input)
         if (chain->pivot_limit[i])
             memcpy(&chain->clamp_limits[i], chain->pivot_limit[i], sizeof(ik_limit));
     }
-    memcpy(chain->clamp_points, chain->points, point_bytes);
-    memcpy(chain->clamp_rotations, chain->body_rotations, rotation_bytes);
+    memcpy(chain->clamp_state, chain->points, state_bytes);
     chain->clamp_valid = true;
 }
 
@@ -952,7 +945,7 @@ int ik_solve(ik_chain *chain, const ik_options *options, const double *in_rotati
     /* the input pose itself may break a limit: clamp it before judging it */
     if (options->limit_count > 0)
         clamp_input(chain, same_input);
-    result->error = vec3_distance(chain->points + 3 * p, target); /* ik_end_error */
+    result->error = ik_end_error(chain, target);
     result->reached = result->error <= tolerance;
 
     switch (options->solver) {
@@ -1026,7 +1019,7 @@ int ik_solve(ik_chain *chain, const ik_options *options, const double *in_rotati
         }
     }
     /* a moved root must have channels that can carry the move */
-    for (int k = 0; chain->roots_checked && k < chain->moving_root_count; k++) {
+    for (int k = 0; chain->roots_need_check && k < chain->moving_root_count; k++) {
         int j = chain->moving_roots[k];
         if (chain->root_translates[k] && chain->root_rotates[k])
             continue;

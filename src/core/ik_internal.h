@@ -40,7 +40,7 @@ struct ik_chain {
     int *moving_roots;       /* and whether their channels can carry that: */
     bool *root_translates;   /* all three position channels */
     bool *root_rotates;      /* a full rotation (bvh_joint_rotates_fully) */
-    bool roots_checked;      /* some moving root lacks one of the two: ik_solve checks them */
+    bool roots_need_check;   /* some moving root lacks one of the two: ik_solve checks them */
     /* how ik_solve writes each changed joint's local rotation (k: its index
      * in changed_joints): IK_AFTER_PREVIOUS, its parent is changed joint
      * k - 1 (whose world frame is at hand); IK_ROOT, a root (moved with its
@@ -98,8 +98,7 @@ struct ik_chain {
     bool clamp_valid;
     bool *clamp_limited;         /* p: whether pivot i had a limit */
     ik_limit *clamp_limits;      /* p: a copy of it */
-    double *clamp_points;        /* (p + 1) × 3 */
-    double *clamp_rotations;     /* p × 4 */
+    double *clamp_state;         /* state_doubles: points then body_rotations, as points */
 
     /* A CCD sweep's deferred turns (ik_ccd.c). While `sweeping`, turning
      * pivot i (ik_rotate_bodies) turns body i and the end point Z_p only and
