@@ -1,4 +1,6 @@
-/* fk_block.h - whole-clip FK four frames at a time (internal to fk.c).
+/* fk_block.h - whole-clip FK four frames at a time (internal to fk.c),
+ * and the CPU checks of the core's vector kernels (fk.c, fk_f32.c,
+ * ik_ccd.c's FMA instance).
  *
  * Not part of the public API: fk_frames (fk.h) is. */
 #ifndef BVHD_CORE_FK_BLOCK_H

@@ -33,6 +33,7 @@
 #include <math.h>
 #include <string.h>
 
+#include "fk_block.h" /* fk_block_avx2_available: the CPU check of the FMA instance */
 #include "quat.h"
 
 /* The least rotation carrying the direction of a (length la > 0) onto that
@@ -860,15 +861,16 @@ static void solve_short(ik_chain *chain, const double target[3], int max_iterati
     SHORT_BY_LENGTH();
 }
 
-/* The same solve on x86-64 CPUs with FMA (chosen at run time, as fk_block.c
- * chooses its kernels): compiled for AVX2 and FMA, with floating-point
- * contraction on for this file (the Makefile's FILE_CFLAGS of ik_ccd.c:
- * -ffp-contract=fast, which changes nothing in the code for the baseline
- * target, since it has no FMA to contract into), so each a·b + c of the
- * sweep is one fused step with one rounding, and the dependent chain from
- * one sweep's roots to the next sweep's is shorter. Results differ from
- * the portable build's in the last bits only (the tests of test_ik_ccd.c
- * hold for both). GCC only, the compiler the Makefile's flags are for. */
+/* The same solve on x86-64 CPUs with AVX2 and FMA (chosen at run time by
+ * fk_block_avx2_available, the check fk.c's kernels use): compiled for
+ * AVX2 and FMA, with floating-point contraction on for this file (the
+ * Makefile's FILE_CFLAGS of ik_ccd.c: -ffp-contract=fast, which changes
+ * nothing in the code for the baseline target, since it has no FMA to
+ * contract into), so each a·b + c of the sweep is one fused step with one
+ * rounding, and the dependent chain from one sweep's roots to the next
+ * sweep's is shorter. Results differ from the portable build's in the
+ * last bits only (the tests of test_ik_ccd.c hold for both). GCC only,
+ * the compiler the Makefile's flags are for. */
 #if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__)
 #define SHORT_FMA 1
 __attribute__((target("avx2,fma")))
@@ -876,11 +878,6 @@ static void solve_short_fma(ik_chain *chain, const double target[3], int max_ite
                             double tolerance, ik_result *result)
 {
     SHORT_BY_LENGTH();
-}
-
-static bool short_fma_supported(void)
-{
-    return __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
 }
 #endif
 
@@ -894,7 +891,7 @@ void ik_solve_ccd(ik_chain *chain, const ik_options *options, const double targe
         limited |= chain->pivot_limit[i] != NULL;
     if (!limited && !chain->reference_sweep && chain->pivot_count <= SHORT_PIVOTS) {
 #ifdef SHORT_FMA
-        if (!chain->portable_short && short_fma_supported()) {
+        if (!chain->portable_short && fk_block_avx2_available()) {
             solve_short_fma(chain, target, max_iterations, tolerance, result);
             return;
         }
