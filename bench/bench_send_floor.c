@@ -7,7 +7,11 @@
  * the load client set). A sender thread writes one B-byte message to each
  * connection F times a second, in batches every 2 ms of the connections
  * due by then (bvhd's stream thread sends in batches the same way: its
- * BATCH_EARLY_S), with one send() per message and nothing else: no
+ * BATCH_EARLY_S). Every connection is due on the same ticks, the multiples
+ * of 1 / F, as bvhd's subscriptions at one fps are (src/core/player.h);
+ * `--phases spread` spreads them evenly over a period instead, as bvhd's
+ * were before (each subscription on its own start phase). One send() per
+ * message and nothing else: no
  * WebSocket framing, no encoding, no schedule heap, no poll set. A reader
  * thread drains every connection from one epoll set, woken as the load
  * client's raw engine is. After a second of warm-up it measures S seconds:
@@ -119,6 +123,7 @@ int main(int argc, char **argv)
 {
     int streams = 1000, bytes = 1024;
     double fps = 60, seconds = 3, warmup_s = 1;
+    bool spread = false;
     for (int i = 1; i < argc; i++) {
         const char *value = i + 1 < argc ? argv[i + 1] : NULL;
         if (value && strcmp(argv[i], "--streams") == 0)
@@ -129,8 +134,12 @@ int main(int argc, char **argv)
             fps = atof(value);
         else if (value && strcmp(argv[i], "--seconds") == 0)
             seconds = atof(value);
+        else if (value && strcmp(argv[i], "--phases") == 0 &&
+                 (strcmp(value, "aligned") == 0 || strcmp(value, "spread") == 0))
+            spread = strcmp(value, "spread") == 0;
         else {
-            fprintf(stderr, "usage: bench_send_floor [--streams N] [--bytes B] [--fps F] [--seconds S]\n");
+            fprintf(stderr, "usage: bench_send_floor [--streams N] [--bytes B] [--fps F] [--seconds S] "
+                            "[--phases aligned|spread]\n");
             return 2;
         }
         i++;
@@ -158,7 +167,9 @@ int main(int argc, char **argv)
     if (pthread_create(&reader_thread, NULL, read_all, &reader))
         die("pthread_create");
 
-    /* connection i is due at start + (i / streams + k) / fps: spread evenly over a period */
+    /* connection i is due at start + (k + phase) / fps: phase 0 (aligned, every connection on
+     * the same ticks; sent in connection order), or i / streams (spread evenly over a period) */
+    const double phase_step = spread ? 1.0 / streams : 0.0;
     double start = clock_s(CLOCK_MONOTONIC), period = 1.0 / fps;
     double measure_from = start + warmup_s, measure_to = measure_from + seconds;
     long long *k = calloc((size_t)streams, sizeof *k);
@@ -179,7 +190,7 @@ int main(int argc, char **argv)
             break;
         double batch_end = now + BATCH_NS * 1e-9;
         for (;;) {
-            double due = start + ((double)next / streams + (double)k[next]) * period;
+            double due = start + ((double)next * phase_step + (double)k[next]) * period;
             if (due > batch_end)
                 break;
             attempted++;
@@ -190,7 +201,7 @@ int main(int argc, char **argv)
             k[next]++;
             next = (next + 1) % streams;
         }
-        double due = start + ((double)next / streams + (double)k[next]) * period;
+        double due = start + ((double)next * phase_step + (double)k[next]) * period;
         double wait = due - BATCH_NS * 1e-9 - clock_s(CLOCK_MONOTONIC);
         if (wait > 0) {
             struct timespec ts = {(time_t)wait, (long)((wait - (double)(time_t)wait) * 1e9)};
@@ -210,10 +221,10 @@ int main(int argc, char **argv)
         close(send_fds[i]);
         close(reader.receive_fds[i]);
     }
-    printf("bench_send_floor: %d loopback TCP connections, %d-byte messages at %g fps, %g s measured: "
+    printf("bench_send_floor: %d loopback TCP connections, %d-byte messages at %g fps (%s), %g s measured: "
            "%lld sent (%.1f %% of the %.0f due), sender %.2f ms of CPU per 1000 sends (%.0f %% of a core), "
            "reader %.2f ms per 1000\n",
-           streams, bytes, fps, seconds, sent_measured, 100.0 * (double)sent_measured / (streams * fps * seconds),
+           streams, bytes, fps, spread ? "spread phases" : "aligned ticks", seconds, sent_measured, 100.0 * (double)sent_measured / (streams * fps * seconds),
            streams * fps * seconds, cpu / (double)sent_measured * 1e6,
            cpu / seconds * 100, reader.cpu_s / (double)sent_measured * 1e6);
     printf("SUMMARY floor streams=%d bytes=%d sent=%lld ms_per_1000=%.2f reader_ms_per_1000=%.2f\n",

@@ -95,9 +95,13 @@ static void anchor_at(player *p, double raw, double now)
     p->anchor_mono = now;
 }
 
+/* Frame 0 at once, frame k >= 1 at the tick nearest its nominal time
+ * schedule_start + k / fps: the ticks are the multiples of 1 / fps of the
+ * monotonic clock, shared by every player at that fps (see player.h). */
 static void restart_schedule(player *p, double now)
 {
     p->schedule_start = now;
+    p->schedule_tick = floor(now * p->fps + 0.5);
     p->k = 0;
 }
 
@@ -194,7 +198,9 @@ int player_rebind(player *p, double frame_time_s, int frame_count, double now, b
 
 static double due_time(const player *p)
 {
-    return p->schedule_start + (double)p->k / p->fps;
+    if (p->k == 0)
+        return p->schedule_start;
+    return (p->schedule_tick + (double)p->k) / p->fps;
 }
 
 double player_next_due(const player *p, double now, double realtime)
@@ -219,7 +225,7 @@ long long player_catch_up(player *p, double now)
 {
     if (p->live || p->paused || !(due_time(p) < now - 1.0 / p->fps))
         return 0;
-    double behind = floor((now - p->schedule_start) * p->fps);
+    double behind = floor(now * p->fps) - p->schedule_tick;
     if (!(behind > (double)p->k && behind < 9e18))
         return 0;
     long long skipped = (long long)behind - p->k;
@@ -238,7 +244,7 @@ void player_tick(player *p, double now, double realtime, player_frame *out)
         *out = resolve(p, p->anchor_t);
         return;
     }
-    double raw = p->anchor_t + (due_time(p) - p->anchor_mono) * p->speed;
+    double raw = p->anchor_t + (p->schedule_start + (double)p->k / p->fps - p->anchor_mono) * p->speed;
     *out = resolve(p, raw);
     p->k++;
     if (p->loop)

@@ -15,11 +15,18 @@
  * The clock (docs/STREAM.md, Timing):
  *   - clip time at `now`: t = anchor_t + (now - anchor_mono) · speed, or
  *     anchor_t while paused. anchor_t is always a placed clip time.
- *   - schedule: frame k is due at schedule_start + k / fps, computed from k
- *     (never by adding intervals), so it does not drift; frame k shows the
- *     clip time of its DUE time, not of the moment it is built, so a late
- *     frame is late but shows the right pose. pause, resume, seek and speed
+ *   - schedule: frame k shows the clip time of schedule_start + k / fps
+ *     (its nominal time), computed from k (never by adding intervals), so
+ *     it does not drift, and not of the moment it is built, so a late frame
+ *     is late but shows the right pose. pause, resume, seek and speed
  *     restart the count (k = 0 due at once).
+ *   - ticks: frame 0 is due at once; frame k >= 1 at the tick nearest its
+ *     nominal time, the ticks being the multiples of 1 / fps of the
+ *     monotonic clock. So every player at the same fps is due at the same
+ *     instants, whenever it started, and a server sends all of them in one
+ *     batch per tick instead of one batch per start phase; in exchange a
+ *     frame is due up to half a frame interval before or after its nominal
+ *     time (frame 1 at least half an interval after frame 0).
  *   - a schedule more than one frame interval behind skips to the frame due
  *     now instead of bursting (player_catch_up reports how many it skipped).
  *   - live: the frame shown at realtime u is floor(u / frame_time_s) mod
@@ -100,8 +107,10 @@ typedef struct {
     bool ended;                   /* paused by reaching the end (loop == false) */
     /* clip time t = anchor_t + (now - anchor_mono) · speed while playing */
     double anchor_t, anchor_mono;
-    /* frame k due at schedule_start + k / fps (monotonic seconds) */
+    /* frame k shows the clip time of schedule_start + k / fps (monotonic
+     * seconds) and, k >= 1, is due at (schedule_tick + k) / fps */
     double schedule_start;
+    double schedule_tick;         /* a whole number: schedule_start · fps rounded */
     long long k;
 } player;
 

@@ -149,6 +149,52 @@ static void test_schedule_without_drift(void **state)
     assert_near(now + player_next_due(&p, now, 0.0), start + 10.0, 1e-9);
 }
 
+/* Players started at different moments (and restarted by a seek) are due
+ * at the same instants after their frame 0: the multiples of 1 / fps of
+ * the monotonic clock, so a server serves every stream at one fps in one
+ * batch per tick. Each still shows the clip time of its own start + k / fps,
+ * and is due within half an interval of that moment; frame 1 comes at least
+ * half an interval after frame 0 (which is sent at once). */
+static void test_schedule_shares_ticks(void **state)
+{
+    (void)state;
+    const double starts[] = {1000.0031, 1000.0109, 1000.0160, 1000.00001, 1000.0083};
+    enum { PLAYERS = sizeof starts / sizeof *starts };
+    double at_tick[200] = {0}; /* the due time every player gave for tick j after 1000 */
+    for (int i = 0; i < PLAYERS; i++) {
+        player p = make(60, 1, 0, true, starts[i]);
+        assert_near(player_next_due(&p, starts[i], 0.0), 0.0, 0.0); /* frame 0 at once */
+        assert_near(tick(&p, starts[i]).t, 0.0, 0.0);
+        double now = starts[i], previous = starts[i];
+        for (int k = 1; k < 120; k++) {
+            double due = now + player_next_due(&p, now, 0.0);
+            double nominal = starts[i] + k / 60.0;
+            assert_true(fabs(due - nominal) <= 0.5 / 60.0 + 1e-9);
+            assert_true(due - previous >= (k == 1 ? 0.5 / 60.0 : 1.0 / 60.0) - 1e-9);
+            double j = (due - 1000.0) * 60.0;
+            assert_near(j, round(j), 1e-6); /* on a tick */
+            int slot = (int)round(j);
+            assert_true(slot > 0 && slot < 200);
+            if (at_tick[slot] != 0.0)
+                assert_true(due == at_tick[slot]); /* the very same instant for every player */
+            at_tick[slot] = due;
+            now = due + 0.001; /* the timer fires a little late */
+            player_frame f = tick(&p, now);
+            assert_near(f.t, fmod(k / 60.0, 4.0), 1e-9); /* the clip time of its own start */
+            assert_int_equal(player_catch_up(&p, now), 0);
+            previous = due;
+        }
+        if (i == 1) { /* a seek restarts the count on the same ticks */
+            bvhd_error err = {0};
+            const double at = 1002.5037; /* 1000 + 150.222 / 60 */
+            assert_int_equal(player_seek_time(&p, 1.0, at, &err), 0);
+            assert_near(player_next_due(&p, at, 0.0), 0.0, 0.0);
+            assert_near(tick(&p, at).t, 1.0, 1e-12);
+            assert_near(at + player_next_due(&p, at, 0.0), 1000.0 + 151.0 / 60.0, 1e-9);
+        }
+    }
+}
+
 static void test_skip_ahead(void **state)
 {
     (void)state;
@@ -633,6 +679,7 @@ int main(void)
         cmocka_unit_test(test_init_refusals),
         cmocka_unit_test(test_defaults),
         cmocka_unit_test(test_schedule_without_drift),
+        cmocka_unit_test(test_schedule_shares_ticks),
         cmocka_unit_test(test_skip_ahead),
         cmocka_unit_test(test_pause_resume_keeps_clip_time),
         cmocka_unit_test(test_negative_speed),
