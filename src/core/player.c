@@ -95,13 +95,14 @@ static void anchor_at(player *p, double raw, double now)
     p->anchor_mono = now;
 }
 
-/* Frame 0 at once, frame k >= 1 at the tick nearest its nominal time
- * schedule_start + k / fps: the ticks are the multiples of 1 / fps of the
- * monotonic clock, shared by every player at that fps (see player.h). */
+/* Frame 0 at once, frame k >= 1 at a tick from 3/4 of an interval before
+ * its nominal time schedule_start + k / fps to 1/4 after it: the ticks are
+ * the multiples of 1 / fps of the monotonic clock, shared by every player
+ * at that fps (see player.h). */
 static void restart_schedule(player *p, double now)
 {
     p->schedule_start = now;
-    p->schedule_tick = floor(now * p->fps + 0.5);
+    p->schedule_tick = floor(now * p->fps + PLAYER_TICK_LATE);
     p->k = 0;
 }
 

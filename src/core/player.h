@@ -20,13 +20,16 @@
  *     it does not drift, and not of the moment it is built, so a late frame
  *     is late but shows the right pose. pause, resume, seek and speed
  *     restart the count (k = 0 due at once).
- *   - ticks: frame 0 is due at once; frame k >= 1 at the tick nearest its
- *     nominal time, the ticks being the multiples of 1 / fps of the
- *     monotonic clock. So every player at the same fps is due at the same
- *     instants, whenever it started, and a server sends all of them in one
- *     batch per tick instead of one batch per start phase; in exchange a
- *     frame is due up to half a frame interval before or after its nominal
- *     time (frame 1 at least half an interval after frame 0).
+ *   - ticks: frame 0 is due at once; frame k >= 1 at tick
+ *     floor(schedule_start · fps + PLAYER_TICK_LATE) + k, the ticks being
+ *     the multiples of 1 / fps of the monotonic clock. So every
+ *     player at the same fps is due at the same instants, whenever it
+ *     started, and a server sends all of them in one batch per tick
+ *     instead of one batch per start phase; in exchange a frame is due up
+ *     to 3/4 of a frame interval before its nominal time or 1/4 after it
+ *     (early rather than late: a client that has a pose before its moment
+ *     shows it on time; and frame 1 comes at least 1/4 of an interval
+ *     after frame 0, time for frame 0 to leave first).
  *   - a schedule more than one frame interval behind skips to the frame due
  *     now instead of bursting (player_catch_up reports how many it skipped).
  *   - live: the frame shown at realtime u is floor(u / frame_time_s) mod
@@ -80,6 +83,7 @@
 #define PLAYER_MAX_DELAY_S 60.0    /* player_next_due never answers more */
 #define PLAYER_EXACT_FRAMES 1e-6   /* snap distance to a whole frame, in frames */
 #define PLAYER_LIVE_EARLY_FRAMES 1e-3 /* a live frame starts this early, in frames */
+#define PLAYER_TICK_LATE 0.25      /* a frame is due at most this late, in frame intervals */
 
 /* Options of player_init. Start from player_options_default(); a
  * zero-initialised struct means: the clip's own fps, speed 0 (holding the
@@ -110,7 +114,7 @@ typedef struct {
     /* frame k shows the clip time of schedule_start + k / fps (monotonic
      * seconds) and, k >= 1, is due at (schedule_tick + k) / fps */
     double schedule_start;
-    double schedule_tick;         /* a whole number: schedule_start · fps rounded */
+    double schedule_tick;         /* a whole number: floor(schedule_start · fps + PLAYER_TICK_LATE) */
     long long k;
 } player;
 

@@ -959,15 +959,15 @@ describe('stream: one daemon over walk.bvh (and a wide clip)', () => {
     for (const c of clients) c.close();
     // frame k carries t = k / 30: the first 2 s of clip time are 60 frames,
     // none arriving before it can be due (the subscribe was sent + t, less
-    // half a frame interval: frames go out on the tick nearest that moment,
-    // src/core/player.h), all of them within 2.5 s of the subscribe (under
+    // 3/4 of a frame interval: frames go out on a shared tick up to that
+    // early, src/core/player.h), all of them within 2.5 s of the subscribe (under
     // 200 clients the reply itself may come late, so it is not the origin
     // here)
     const tOf = (m) => (m.binary ? m.binary.readDoubleLE(16) : m.t);
     const problems = [];
     const counts = clients.map((c, i) => {
       const frames = c.messages.filter(isFrame).filter((m) => tOf(m) < 2 - 1e-6);
-      const early = frames.filter((m) => m.at < replies[i].sentAt + tOf(m) * 1000 - 500 / WALK.fps - 5).length;
+      const early = frames.filter((m) => m.at < replies[i].sentAt + tOf(m) * 1000 - 750 / WALK.fps - 5).length;
       const tardy = frames.filter((m) => m.at > replies[i].sentAt + 2500).length;
       const distinct = new Set(frames.map((m) => Math.round(tOf(m) * WALK.fps))).size;
       if (early || tardy || distinct !== frames.length) problems.push(`client ${i}: ${early} early, ${tardy} after 2.5 s, ${frames.length - distinct} repeated`);

@@ -153,8 +153,8 @@ static void test_schedule_without_drift(void **state)
  * at the same instants after their frame 0: the multiples of 1 / fps of
  * the monotonic clock, so a server serves every stream at one fps in one
  * batch per tick. Each still shows the clip time of its own start + k / fps,
- * and is due within half an interval of that moment; frame 1 comes at least
- * half an interval after frame 0 (which is sent at once). */
+ * and is due from 3/4 of an interval before that moment to 1/4 after it;
+ * frame 1 comes at least 1/4 of an interval after frame 0 (sent at once). */
 static void test_schedule_shares_ticks(void **state)
 {
     (void)state;
@@ -169,8 +169,9 @@ static void test_schedule_shares_ticks(void **state)
         for (int k = 1; k < 120; k++) {
             double due = now + player_next_due(&p, now, 0.0);
             double nominal = starts[i] + k / 60.0;
-            assert_true(fabs(due - nominal) <= 0.5 / 60.0 + 1e-9);
-            assert_true(due - previous >= (k == 1 ? 0.5 / 60.0 : 1.0 / 60.0) - 1e-9);
+            assert_true(due >= nominal - (1.0 - PLAYER_TICK_LATE) / 60.0 - 1e-9);
+            assert_true(due <= nominal + PLAYER_TICK_LATE / 60.0 + 1e-9);
+            assert_true(due - previous >= (k == 1 ? PLAYER_TICK_LATE : 1.0) / 60.0 - 1e-9);
             double j = (due - 1000.0) * 60.0;
             assert_near(j, round(j), 1e-6); /* on a tick */
             int slot = (int)round(j);
