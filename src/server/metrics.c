@@ -202,7 +202,8 @@ char *metrics_render_cache(const metrics_cache *c)
              "frame_cache_mb.\n# TYPE bvhd_frame_cache_evictions_total counter\n"
              "bvhd_frame_cache_evictions_total %lu\n",
          c->evictions);
-    emit(&t, "# HELP bvhd_frame_cache_bytes Bytes held by the frame cache.\n"
+    emit(&t, "# HELP bvhd_frame_cache_bytes Bytes of memory the frame cache holds: its text "
+             "blocks, each counted whole, and one index node per text.\n"
              "# TYPE bvhd_frame_cache_bytes gauge\nbvhd_frame_cache_bytes %zu\n",
          c->bytes);
     emit(&t, "# HELP bvhd_frame_cache_limit_bytes The frame cache's bound (frame_cache_mb).\n"
