@@ -238,6 +238,7 @@ static frame_block *block_new(frame_cache *cache, size_t bytes, bool own)
     cache->blocks = block;
     block->sparse_prev = block->sparse_next = NULL;
     cache->stats.bytes += footprint;
+    cache->stats.blocks++;
     return block;
 }
 
@@ -304,6 +305,7 @@ static void block_drop(frame_cache *cache, frame_block *block)
     if (cache->open == block)
         cache->open = NULL;
     cache->stats.bytes -= block->bytes;
+    cache->stats.blocks--;
     /* more references than the cache's can only drop meanwhile */
     if (block->mapped && atomic_load_explicit(&block->references, memory_order_acquire) > 1)
         give_back_pages(cache, block);
@@ -341,6 +343,7 @@ static void evacuate(frame_cache *cache, frame_block *block)
         if (n) {
             n->text = block_place(cache->open, n, text);
             *entry_node(block, offset) = NULL;
+            cache->stats.moved++;
         }
         offset += entry_size(text->length);
     }

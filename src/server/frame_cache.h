@@ -48,6 +48,8 @@ typedef struct {
     size_t bytes;        /* the memory held: whole blocks + one node per text */
     size_t limit_bytes;
     size_t texts;
+    size_t blocks;       /* the blocks holding them */
+    unsigned long moved; /* texts copied out of blocks under half live */
 } frame_cache_stats;
 
 /* A new cache holding at most limit_bytes (0: holds nothing, every lookup
