@@ -10,8 +10,9 @@
  * its limit, so the limit bounds the memory it really holds. Malloc'd texts
  * of sizes varying with the clips left sub-page holes among the live ones
  * instead: a walk over every frame of the 23 shared clips at frame_cache_mb
- * 2 raised the RSS 2.49-2.60 MB for 2.10 MB accounted, and malloc_trim got
- * little of it back.
+ * 2 raised the RSS 2.51-2.67 MB for 2.10 MB accounted, and malloc_trim got
+ * little of it back; in blocks it raises it 2.32-2.33 MB (2.05 MB of them
+ * the cache's, the rest the walk's own, 0.22-0.40 MB at frame_cache_mb 0).
  *
  * Eviction stays in exact LRU order: it takes the least recently used text
  * out of its block (the block's live bytes drop; an empty block is freed).
