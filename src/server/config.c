@@ -73,8 +73,9 @@ static const config_key keys[] = {
     {"json_precision", KEY_INT, FIELD(json_precision), "7", 3, 17,
      "significant digits of floats in served JSON"},
     {"frame_cache_mb", KEY_INT, FIELD(frame_cache_mb), "64", 0, 1048576,
-     "MiB of encoded FRAME JSON kept for GET /clips/{id}/frames and streams, one LRU across "
-     "all clips (0 = keep none); hits, misses and evictions are in /metrics"},
+     "MiB of memory for encoded FRAME JSON kept for GET /clips/{id}/frames and streams (the "
+     "texts live in 64 KiB blocks, each counted whole), one LRU across all clips (0 = keep "
+     "none); hits, misses and evictions are in /metrics"},
     {"stream_cache_mb", KEY_INT, FIELD(stream_cache_mb), "64", 0, 1048576,
      "MiB of encoded stream messages kept in the frame grids shared by subscriptions without "
      "IK, one LRU across all grids (0 = only the frames being sent)"},
