@@ -14,7 +14,7 @@
 FROM debian:bookworm-slim AS build
 RUN apt-get update && apt-get install -y --no-install-recommends \
         build-essential pkg-config libmicrohttpd-dev libjansson-dev libwebsockets-dev liblo-dev \
-        libev-dev libwebsockets-evlib-ev libcmocka-dev \
+        libcmocka-dev \
     && rm -rf /var/lib/apt/lists/*
 WORKDIR /src
 COPY Makefile ./
@@ -32,7 +32,7 @@ RUN make install PREFIX=/usr/local SYSCONFDIR=/etc LOCALSTATEDIR=/var DESTDIR=/o
 
 FROM debian:bookworm-slim
 RUN apt-get update && apt-get install -y --no-install-recommends \
-        libmicrohttpd12 libjansson4 libwebsockets17 libwebsockets-evlib-ev libev4 liblo7 curl \
+        libmicrohttpd12 libjansson4 libwebsockets17 liblo7 curl \
     && rm -rf /var/lib/apt/lists/*
 RUN groupadd --system --gid 999 bvhd \
     && useradd --system --uid 999 --gid bvhd --home-dir /var/lib/bvhd --no-create-home \

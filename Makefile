@@ -59,8 +59,7 @@ test-deps: deps
 	@tools/deps.sh test
 
 PKG_CFLAGS = $(shell pkg-config --cflags $(PKGS) 2>/dev/null)
-# libev: the stream threads' epoll loop (stream.c); it has no pkg-config module
-PKG_LIBS   = $(shell pkg-config --libs $(PKGS) 2>/dev/null) -lev
+PKG_LIBS   = $(shell pkg-config --libs $(PKGS) 2>/dev/null)
 CMOCKA_CFLAGS = $(shell pkg-config --cflags cmocka 2>/dev/null)
 CMOCKA_LIBS   = $(shell pkg-config --libs cmocka 2>/dev/null)
 

@@ -2,8 +2,7 @@
 # deps.sh - check what bvhd needs on this machine; install what is missing.
 #
 # Usage: tools/deps.sh          what `make` and `make run` need: a C compiler,
-#                               pkg-config, the four -dev libraries, libev
-#                               and libwebsockets' libev plugin
+#                               pkg-config and the four -dev libraries
 #        tools/deps.sh test     all of that, plus what `make test` needs:
 #                               cmocka, oscdump (liblo-tools), node and npm,
 #                               the npm packages of package-lock.json,
@@ -52,11 +51,6 @@ have pkg-config || add pkg-config
 need_pc libmicrohttpd libmicrohttpd-dev
 need_pc jansson libjansson-dev
 need_pc libwebsockets libwebsockets-dev
-# the stream threads' epoll loop: libev (linked; it has no pkg-config module)
-# and libwebsockets' plugin for it (loaded at run time; without it bvhd says
-# so and serves the stream from poll())
-[ -f /usr/include/ev.h ] || add libev-dev
-[ -f "/usr/lib/$(uname -m)-linux-gnu/libwebsockets-evlib_ev.so" ] || add libwebsockets-evlib-ev
 need_pc liblo liblo-dev
 
 # ---- the tests ------------------------------------------------------------

@@ -22,17 +22,9 @@
  * threads share: admission (a mutex), the clients list (a mutex), the
  * counters (atomics), next_id (atomic), the store (its own lock).
  * stream_client_metrics() and stream_stop() run on other threads.
- *
- * Loop: each thread runs its own libev loop on epoll (libwebsockets' libev
- * plugin, the loop given to it as a foreign one), so a wake costs the
- * sockets that are ready, not a poll() over every socket of the thread;
- * stream_stop breaks it from LWS_CALLBACK_EVENT_WAIT_CANCELLED and destroys
- * the context once the thread is joined. Without the plugin, lws' own poll()
- * loop (lws_service) serves the thread as before.
  */
 #include "server/stream.h"
 
-#include <ev.h>
 #include <fcntl.h>
 #include <libwebsockets.h>
 #include <pthread.h>
@@ -93,14 +85,11 @@ typedef struct worker {
     int index;
     struct lws_context *context;
     struct lws_vhost *vhost;
-    struct ev_loop *loop;          /* its epoll loop (libev), or NULL: lws' poll() loop */
-    ev_timer loop_tick;            /* fires when the first is due (epoll loop: see arm()) */
-    ev_timer sweep;                /* runs libwebsockets' own timers (epoll loop: see arm()) */
     pthread_t thread;
     bool running;
     grid_cache *grids;             /* this thread's connections' shared frames */
     schedule due;                  /* the connections' next frames */
-    lws_sorted_usec_list_t tick;   /* fires when the first is due (poll loop) */
+    lws_sorted_usec_list_t tick;   /* fires when the first is due */
     bool in_batch;                 /* running due connections: frames go out at once */
     double batch_now;
     atomic_int load;               /* admitted sockets given to it, not yet destroyed */
@@ -224,48 +213,32 @@ static void io_send_frame(void *cls, grid_frame *frame)
 /* ---- the schedule: one timer for the connection due first -------------- */
 
 static void on_tick(lws_sorted_usec_list_t *timer);
-static void on_loop_tick(struct ev_loop *loop, ev_timer *timer, int events);
 
-/* Arm the thread's one timer for its connection due first.
- *
- * On the epoll loop the timer is an ev_timer of ours, not a libwebsockets
- * timer (lws_sul): libwebsockets 4.1's libev plugin keeps all its timers
- * behind one ev_timer that, after an event, it re-arms with ev_timer_set()
- * on the still running watcher, which libev ignores; armed for a far timer
- * of its own (a ping, a timeout), it slept through ours (a stream got its
- * first frame and then none). ev_now_update(): libev times a timer from
- * the loop's clock, read before the batch. */
+/* Arm the thread's one timer for its connection due first. */
 static void arm(worker *st)
 {
     schedule_item *first = schedule_first(&st->due);
     if (first == NULL)
         return;
     double delay = first->due - monotonic_s();
-    if (delay < 0)
-        delay = 0;
-    if (st->loop) {
-        ev_timer_stop(st->loop, &st->loop_tick);
-        ev_now_update(st->loop);
-        ev_timer_set(&st->loop_tick, delay, 0);
-        ev_timer_start(st->loop, &st->loop_tick);
-    } else {
-        lws_sul_schedule(st->context, 0, &st->tick, on_tick, (lws_usec_t)(delay * 1e6));
-    }
+    lws_sul_schedule(st->context, 0, &st->tick, on_tick,
+                     delay > 0 ? (lws_usec_t)(delay * 1e6) : 0);
 }
 
 /* Run every connection due within BATCH_EARLY_S, then arm for the next.
  *
- * On lws' poll() loop, libwebsockets runs this timer from its list of due
- * timers with the time it read before calling it, and sets its next poll
- * timeout from that same time: a timer armed here after a batch of d
- * seconds waits d longer than asked. At 2000 streams a thread's batch took
- * 8-30 ms, so it then slept as long with every stream overdue, sent two
- * frames per stream in the next, longer, batch and settled at half its
- * frame rate (each thread busy 48 % of the time in turns of about 100 ms, a
- * fifth of the frames skipped). Waking the loop (lws_cancel_service) after a
- * long batch makes it read the clock again before it waits. */
-static void run_batch(worker *st)
+ * libwebsockets runs this timer from its list of due timers with the time it
+ * read before calling it, and sets its next poll timeout from that same
+ * time: a timer armed here after a batch of d seconds waits d longer than
+ * asked. At 2000 streams a thread's batch took 8-30 ms, so it then slept as
+ * long with every stream overdue, sent two frames per stream in the next,
+ * longer, batch and settled at half its frame rate (each thread busy 48 %
+ * of the time in turns of about 100 ms, a fifth of the frames skipped).
+ * Waking the loop (lws_cancel_service) after a long batch makes it read the
+ * clock again before it waits. */
+static void on_tick(lws_sorted_usec_list_t *timer)
 {
+    worker *st = lws_container_of(timer, worker, tick);
     double now = monotonic_s(), realtime = realtime_s();
     st->in_batch = true;
     st->batch_now = now;
@@ -282,33 +255,8 @@ static void run_batch(worker *st)
     }
     st->in_batch = false;
     arm(st);
-    if (st->loop == NULL && monotonic_s() - now > BATCH_WAKE_S)
+    if (monotonic_s() - now > BATCH_WAKE_S)
         lws_cancel_service(st->context);
-}
-
-static void on_tick(lws_sorted_usec_list_t *timer)
-{
-    run_batch(lws_container_of(timer, worker, tick));
-}
-
-static void on_loop_tick(struct ev_loop *loop, ev_timer *timer, int events)
-{
-    (void)loop;
-    (void)events;
-    run_batch(lws_container_of(timer, worker, loop_tick));
-}
-
-/* The same fault delays libwebsockets' own timers (pings, hang-ups,
- * handshake timeouts: whole seconds) while the thread sees no traffic; the
- * plugin runs the due ones after every event, so a wake through the event
- * pipe each SWEEP_S runs them at most that late. */
-static const double SWEEP_S = 0.25;
-
-static void on_sweep(struct ev_loop *loop, ev_timer *timer, int events)
-{
-    (void)loop;
-    (void)events;
-    lws_cancel_service(lws_container_of(timer, worker, sweep)->context);
 }
 
 static void io_schedule(void *cls, double delay_s)
@@ -569,11 +517,8 @@ static int on_event(struct lws *wsi, enum lws_callback_reasons reason, void *use
         }
         return 0;
     case LWS_CALLBACK_EVENT_WAIT_CANCELLED:
-        if (w) {
+        if (w)
             adopt_queued(w);
-            if (w->loop && atomic_load(&st->stopping))
-                ev_break(w->loop, EVBREAK_ALL); /* service() returns */
-        }
         return 0;
     case LWS_CALLBACK_FILTER_PROTOCOL_CONNECTION: {
         char uri[64];
@@ -604,16 +549,9 @@ static const struct lws_protocols protocols[] = {
  * thread and lifetime
  * ====================================================================== */
 
-/* The service thread: the epoll loop until stream_stop breaks it (in
- * LWS_CALLBACK_EVENT_WAIT_CANCELLED), or lws' poll() loop until stopping. */
 static void *service(void *arg)
 {
     worker *w = arg;
-    if (w->loop) {
-        ev_timer_start(w->loop, &w->sweep);
-        ev_run(w->loop, 0);
-        return NULL;
-    }
     while (!atomic_load(&w->owner->stopping))
         if (lws_service(w->context, 0) < 0)
             break;
@@ -634,38 +572,6 @@ static int thread_count(const config *cfg)
     return n < 1 ? 1 : n > STREAM_MAX_THREADS ? STREAM_MAX_THREADS : (int)n;
 }
 
-/* Whether the libev plugin failed to load (said once). */
-static atomic_bool evlib_missing;
-
-/* w's context on its own epoll loop (libev, through libwebsockets' evlib
- * plugin), or, when the plugin cannot be loaded, on lws' poll() loop
- * (w->loop NULL), said once on stderr. NULL when neither starts. */
-static struct lws_context *create_context(worker *w, struct lws_context_creation_info *info)
-{
-    if (!atomic_load(&evlib_missing)) {
-        w->loop = ev_loop_new(EVBACKEND_EPOLL | EVFLAG_NOSIGMASK);
-        if (w->loop) {
-            ev_timer_init(&w->loop_tick, on_loop_tick, 0, 0);
-            ev_timer_init(&w->sweep, on_sweep, SWEEP_S, SWEEP_S);
-            struct lws_context_creation_info with_loop = *info;
-            void *loops[1] = {w->loop};
-            with_loop.options |= LWS_SERVER_OPTION_LIBEV;
-            with_loop.foreign_loops = loops; /* read during creation only */
-            lws_set_log_level(0, log_library); /* a missing plugin: our one line below */
-            struct lws_context *context = lws_create_context(&with_loop);
-            lws_set_log_level(LLL_ERR, log_library);
-            if (context)
-                return context;
-            ev_loop_destroy(w->loop);
-            w->loop = NULL;
-        }
-        if (!atomic_exchange(&evlib_missing, true))
-            fprintf(stderr, "bvhd: libwebsockets' libev plugin (libwebsockets-evlib-ev) "
-                            "did not load: the stream threads use poll()\n");
-    }
-    return lws_create_context(info);
-}
-
 /* Stop and free every worker (those never started or never made included). */
 static void workers_free(stream *st)
 {
@@ -680,16 +586,8 @@ static void workers_free(stream *st)
             pthread_join(st->workers[k].thread, NULL);
     for (int k = 0; k < st->worker_count; k++) {
         worker *w = &st->workers[k];
-        /* closes its connections (LWS_CALLBACK_CLOSED); on the epoll loop, which no
-         * thread runs now, it stops their watchers at once (libev closes nothing
-         * asynchronously, unlike libuv) and the loop goes after it */
         if (w->context)
-            lws_context_destroy(w->context);
-        if (w->loop) {
-            ev_timer_stop(w->loop, &w->loop_tick);
-            ev_timer_stop(w->loop, &w->sweep);
-            ev_loop_destroy(w->loop);
-        }
+            lws_context_destroy(w->context); /* closes its connections (LWS_CALLBACK_CLOSED) */
         for (size_t i = 0; i < w->queued; i++) { /* handed over, never adopted */
             close(w->queue[i].fd);
             admission_release(st->door, w->queue[i].ticket);
@@ -774,8 +672,7 @@ int stream_start(const config *cfg, store *clips, metrics *stats, stream **strea
             info.port = CONTEXT_PORT_NO_LISTEN_SERVER;
             info.iface = NULL;
         }
-        w->context = create_context(w, &info);
-        if (w->context == NULL) {
+        if ((w->context = lws_create_context(&info)) == NULL) {
             rc = k ? bvhd_error_set(err, BVHD_E_INTERNAL, 0, 0,
                                     "cannot start WebSocket service thread %d", k + 1)
                    : bvhd_error_set(err, BVHD_E_IO, 0, 0,
