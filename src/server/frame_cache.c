@@ -87,22 +87,6 @@ frame_text *frame_text_new(size_t length)
     return text;
 }
 
-frame_text *frame_text_resize(frame_text *text, size_t length)
-{
-    if (length > SIZE_MAX - sizeof(frame_text) - 1) {
-        free(text);
-        return NULL;
-    }
-    frame_text *resized = realloc(text, sizeof *text + length + 1);
-    if (resized == NULL) {
-        free(text);
-        return NULL;
-    }
-    resized->length = length;
-    resized->data[length] = '\0';
-    return resized;
-}
-
 static void block_free(frame_block *block)
 {
     if (block->mapped)

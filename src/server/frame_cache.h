@@ -35,9 +35,6 @@ typedef struct frame_text {
 /* A text of `length` bytes (data[length] = '\0', the rest for the caller to
  * fill), one reference; NULL when out of memory. */
 frame_text *frame_text_new(size_t length);
-/* Shrink or grow a text that nobody else holds yet (one reference) to
- * `length`; NULL when out of memory (the text is freed then). */
-frame_text *frame_text_resize(frame_text *text, size_t length);
 void frame_text_retain(frame_text *text);
 void frame_text_release(frame_text *text); /* NULL is fine */
 
