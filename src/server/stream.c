@@ -5,7 +5,7 @@
  * a message does, which frame is due, what it carries) is session.c; this
  * file gives each connection a session and carries its bytes: one waiting
  * frame (often a grid's, shared: grid.h), a ring of control messages
- * written before it, and its place in the schedule: one libwebsockets timer
+ * written before it, and its place in the schedule: one timer per thread
  * serves every connection from a heap ordered by due time, and a frame due
  * in a batch is written at once when nothing waits before it (no round trip
  * through poll). Who may connect at all is admission.c's.
@@ -14,25 +14,34 @@
  * thread, each with its own connections, schedule, timer and grid cache,
  * so a connection and everything it touches stays on one thread. Debian's
  * libwebsockets is built with LWS_MAX_SMP 1 (count_threads is clamped to
- * one) and its LWS_SERVER_OPTION_ALLOW_LISTEN_SHARE does not set
- * SO_REUSEPORT there, so the first context alone listens: its filter
- * admits each new socket and gives it to the least loaded thread; another
- * thread's gets a dup() of the socket (lws closes the original) through that
- * worker's queue and adopts it when woken by lws_cancel_service(). What the
+ * one), so no context listens: the stream port is bvhd's own socket, the
+ * first thread accepts on it, asks admission.c and gives each socket to the
+ * least loaded thread, which adopts it (lws_adopt_socket_vhost) from its
+ * queue when woken (wake()). Each thread sleeps in epoll_wait and runs its
+ * own batch timer, and lets libwebsockets poll its sockets only when one
+ * has an event (service()). What the
  * threads share: admission (a mutex), the clients list (a mutex), the
  * counters (atomics), next_id (atomic), the store (its own lock).
  * stream_client_metrics() and stream_stop() run on other threads.
  */
+/* epoll_pwait2 (a wait to the nanosecond) is a GNU extension of glibc 2.35 */
+#define _GNU_SOURCE
 #include "server/stream.h"
 
+#include <errno.h>
 #include <fcntl.h>
 #include <libwebsockets.h>
+#include <netinet/in.h>
+#include <netinet/tcp.h>
 #include <pthread.h>
 #include <stdatomic.h>
 #include <stdbool.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/epoll.h>
+#include <sys/socket.h>
+#include <sys/eventfd.h>
 #include <time.h>
 #include <unistd.h>
 
@@ -47,13 +56,10 @@
 
 /* frames due this soon are sent in the batch being run (early, never late) */
 static const double BATCH_EARLY_S = 0.002;
-/* a batch longer than this wakes the service loop when it ends (on_tick);
- * a shorter one lets the next timer wait about this much late at most, less
- * than one frame interval at any fps a subscription may ask (240: 4.2 ms;
- * a live one takes its clip's fps, uncapped). At 0.5 ms, 1000 streams cost
- * 20-30 % more server CPU per frame (more, smaller batches); 2 and 4 ms
- * measured alike at 2000 streams, 4 ms a little steadier. */
-static const double BATCH_WAKE_S = 0.004;
+/* libwebsockets is served at least this often with no socket ready: its own
+ * timers (handshake, ping and close timeouts, all whole seconds) run at most
+ * this late */
+static const double HOUSEKEEPING_S = 0.1;
 
 _Static_assert(LWS_PRE <= GRID_HEADROOM, "grid frames keep room for the WebSocket header");
 
@@ -89,7 +95,11 @@ typedef struct worker {
     bool running;
     grid_cache *grids;             /* this thread's connections' shared frames */
     schedule due;                  /* the connections' next frames */
-    lws_sorted_usec_list_t tick;   /* fires when the first is due */
+    double tick_due;               /* monotonic s: the batch for the first is run */
+    bool tick_armed;
+    int epoll_fd;                  /* the loop sleeps on it: its sockets, wake_fd, [0] listen */
+    int wake_fd;                   /* eventfd: another thread has handed it sockets, or stop */
+    bool busy;                     /* libwebsockets has work that no socket event announces */
     bool in_batch;                 /* running due connections: frames go out at once */
     double batch_now;
     atomic_int load;               /* admitted sockets given to it, not yet destroyed */
@@ -97,6 +107,8 @@ typedef struct worker {
     pthread_mutex_t lock;          /* guards the queue (the first thread fills it) */
     handoff *queue;
     size_t queued, queue_capacity;
+    bool listen_paused;            /* [0]: accept failed (out of descriptors): retry later */
+    double listen_retry;
 } worker;
 
 typedef struct connection {
@@ -127,12 +139,22 @@ struct stream {
     atomic_ulong next_id;
     clients clients;               /* read by /metrics */
     lws_retry_bo_t retry;
+    int listen_fd;                 /* the stream port; the first thread accepts on it */
     admission *door;               /* per-address and handshake caps (admission.h) */
     int worker_count;
     worker *workers;               /* [0] listens */
 };
 
 /* ---- the session's io: what session.c asks of the connection ---------- */
+
+/* Ask for a WRITEABLE callback. The service loop serves libwebsockets next
+ * without sleeping: a writable socket raises no event on the epoll set, only
+ * one that was full and drains does (service()). */
+static void want_writable(connection *c)
+{
+    c->owner->busy = true;
+    lws_callback_on_writable(c->wsi);
+}
 
 /* Append a message to the control ring; a ring that is full means a client
  * that does not read its replies: the connection is closed (control
@@ -141,7 +163,7 @@ static void push_control(connection *c, grid_frame *m)
 {
     if (!outbox_push(&c->control, m))
         c->not_reading = true;
-    lws_callback_on_writable(c->wsi);
+    want_writable(c);
 }
 
 /* What waited for the waiting frame goes into the ring now. */
@@ -201,45 +223,30 @@ static void io_send_frame(void *cls, grid_frame *frame)
                           frame->binary ? LWS_WRITE_BINARY : LWS_WRITE_TEXT);
         if (n < (int)frame->length) {
             c->not_reading = true; /* closed in the next WRITEABLE */
-            lws_callback_on_writable(c->wsi);
+            want_writable(c);
         }
         return;
     }
     grid_frame_retain(frame);
     c->pending = frame;
-    lws_callback_on_writable(c->wsi);
+    want_writable(c);
 }
 
 /* ---- the schedule: one timer for the connection due first -------------- */
 
-static void on_tick(lws_sorted_usec_list_t *timer);
-
-/* Arm the thread's one timer for its connection due first. */
+/* Arm the thread's timer for its connection due first (service() runs it). */
 static void arm(worker *st)
 {
     schedule_item *first = schedule_first(&st->due);
-    if (first == NULL)
-        return;
-    double delay = first->due - monotonic_s();
-    lws_sul_schedule(st->context, 0, &st->tick, on_tick,
-                     delay > 0 ? (lws_usec_t)(delay * 1e6) : 0);
+    st->tick_armed = first != NULL;
+    if (first)
+        st->tick_due = first->due;
 }
 
-/* Run every connection due within BATCH_EARLY_S, then arm for the next.
- *
- * libwebsockets runs this timer from its list of due timers with the time it
- * read before calling it, and sets its next poll timeout from that same
- * time: a timer armed here after a batch of d seconds waits d longer than
- * asked. At 2000 streams a thread's batch took 8-30 ms, so it then slept as
- * long with every stream overdue, sent two frames per stream in the next,
- * longer, batch and settled at half its frame rate (each thread busy 48 %
- * of the time in turns of about 100 ms, a fifth of the frames skipped).
- * Waking the loop (lws_cancel_service) after a long batch makes it read the
- * clock again before it waits. */
-static void on_tick(lws_sorted_usec_list_t *timer)
+/* Run every connection due within BATCH_EARLY_S, then arm for the next. */
+static void run_batch(worker *st, double now)
 {
-    worker *st = lws_container_of(timer, worker, tick);
-    double now = monotonic_s(), realtime = realtime_s();
+    double realtime = realtime_s();
     st->in_batch = true;
     st->batch_now = now;
     /* each connection at most twice (a schedule catching up is due again at once) */
@@ -255,8 +262,6 @@ static void on_tick(lws_sorted_usec_list_t *timer)
     }
     st->in_batch = false;
     arm(st);
-    if (monotonic_s() - now > BATCH_WAKE_S)
-        lws_cancel_service(st->context);
 }
 
 static void io_schedule(void *cls, double delay_s)
@@ -270,8 +275,8 @@ static void io_schedule(void *cls, double delay_s)
     double due = (st->in_batch ? st->batch_now : monotonic_s()) + delay_s;
     if (!schedule_put(&st->due, &c->due, due)) {
         c->not_reading = true; /* out of memory: close it */
-        lws_callback_on_writable(c->wsi);
-    } else if (!st->in_batch && schedule_first(&st->due) == &c->due) {
+        want_writable(c);
+    } else if (!st->in_batch) {
         arm(st);
     }
 }
@@ -397,7 +402,60 @@ static void on_closed(worker *w, connection *c)
     c->owner = NULL;
 }
 
-/* ---- handing sockets to the other threads ------------------------------ */
+/* ---- the service loop's wake-ups and the sockets it watches ------------ */
+
+/* Wake w's service loop from another thread (its eventfd). */
+static void wake(worker *w)
+{
+    uint64_t one = 1;
+    if (write(w->wake_fd, &one, sizeof one) < 0) {
+        /* EAGAIN: the counter is already nonzero, so the loop wakes anyway */
+    }
+}
+
+/* Adopt a socket admitted for this thread (its ticket claimed) into its
+ * libwebsockets context, and watch it: edge-triggered, since every wake-up
+ * lets libwebsockets poll all its sockets, and an edge is all the loop needs
+ * to know that input arrived or that a full socket drained. */
+static void adopt(worker *w, int fd, admission_ticket *ticket)
+{
+    /* LWS_CALLBACK_SERVER_NEW_CLIENT_INSTANTIATED takes the ticket */
+    w->adopting = ticket;
+    struct lws *wsi = lws_adopt_socket_vhost(w->vhost, fd); /* closes the socket on failure */
+    if (w->adopting) { /* never instantiated */
+        admission_release(w->owner->door, w->adopting);
+        w->adopting = NULL;
+        atomic_fetch_sub(&w->load, 1);
+    }
+    if (wsi) {
+        struct epoll_event ev = {.events = EPOLLIN | EPOLLOUT | EPOLLRDHUP | EPOLLET,
+                                 .data.fd = fd};
+        epoll_ctl(w->epoll_fd, EPOLL_CTL_ADD, fd, &ev); /* a socket closes out of the set */
+    }
+    w->busy = true; /* its handshake may wait in libwebsockets already */
+}
+
+/* Woken by wake(): adopt what was handed to this thread (the whole queue at
+ * once; while stopping, close it instead). */
+static void adopt_queued(worker *w)
+{
+    pthread_mutex_lock(&w->lock);
+    handoff *taken = w->queue;
+    size_t count = w->queued;
+    w->queue = NULL;
+    w->queued = w->queue_capacity = 0;
+    pthread_mutex_unlock(&w->lock);
+    for (size_t i = 0; i < count; i++) {
+        if (atomic_load(&w->owner->stopping)) {
+            close(taken[i].fd);
+            admission_release(w->owner->door, taken[i].ticket);
+            atomic_fetch_sub(&w->load, 1);
+            continue;
+        }
+        adopt(w, taken[i].fd, taken[i].ticket);
+    }
+    free(taken);
+}
 
 /* The thread a new socket goes to: the least loaded (the first on ties). */
 static worker *least_loaded(stream *st)
@@ -414,18 +472,10 @@ static worker *least_loaded(stream *st)
     return best;
 }
 
-/* On the first thread, for a socket just admitted (its ticket unclaimed):
- * give a copy of it and its ticket to another thread. Returns true when
- * given (the caller lets libwebsockets close the original), false to keep
- * it here (the ticket stays unclaimed). */
-static bool hand_off(stream *st, int fd)
+/* Give a socket just admitted, and its ticket, to thread `to` (another
+ * than the caller's). False when out of memory (the caller closes it). */
+static bool hand_off(worker *to, int fd, admission_ticket *ticket)
 {
-    worker *to = least_loaded(st);
-    if (to->index == 0)
-        return false;
-    int copy = fcntl(fd, F_DUPFD_CLOEXEC, 0);
-    if (copy < 0)
-        return false;
     pthread_mutex_lock(&to->lock);
     bool queued = true;
     if (to->queued == to->queue_capacity) {
@@ -439,45 +489,62 @@ static bool hand_off(stream *st, int fd)
         }
     }
     if (queued) {
-        to->queue[to->queued++] = (handoff){copy, admission_claim(st->door)};
+        to->queue[to->queued++] = (handoff){fd, ticket};
         atomic_fetch_add(&to->load, 1);
     }
     pthread_mutex_unlock(&to->lock);
-    if (!queued) {
-        close(copy);
-        return false;
-    }
-    lws_cancel_service(to->context);
-    return true;
+    if (queued)
+        wake(to);
+    return queued;
 }
 
-/* On a thread woken by lws_cancel_service(): adopt what was handed to it
- * (the whole queue at once; while stopping, close it instead). */
-static void adopt_queued(worker *w)
+/* On the first thread, the listening socket readable: accept what waits,
+ * ask admission.c about each (a refused one has had its 503) and give it to
+ * the least loaded thread. Out of descriptors, stop watching the socket for
+ * a moment (it would stay readable and spin the loop). */
+static void accept_ready(worker *w)
 {
-    pthread_mutex_lock(&w->lock);
-    handoff *taken = w->queue;
-    size_t count = w->queued;
-    w->queue = NULL;
-    w->queued = w->queue_capacity = 0;
-    pthread_mutex_unlock(&w->lock);
-    for (size_t i = 0; i < count; i++) {
-        if (atomic_load(&w->owner->stopping)) {
-            close(taken[i].fd);
-            admission_release(w->owner->door, taken[i].ticket);
-            atomic_fetch_sub(&w->load, 1);
+    stream *st = w->owner;
+    for (;;) {
+        struct sockaddr_storage peer;
+        socklen_t peer_length = sizeof peer;
+        int fd = accept4(st->listen_fd, (struct sockaddr *)&peer, &peer_length,
+                         SOCK_NONBLOCK | SOCK_CLOEXEC);
+        if (fd < 0) {
+            if (errno == EINTR || errno == ECONNABORTED)
+                continue;
+            if (errno != EAGAIN && errno != EWOULDBLOCK) {
+                struct epoll_event ev = {.events = 0, .data.fd = st->listen_fd};
+                epoll_ctl(w->epoll_fd, EPOLL_CTL_MOD, st->listen_fd, &ev);
+                w->listen_paused = true;
+                w->listen_retry = monotonic_s() + HOUSEKEEPING_S;
+            }
+            return;
+        }
+        int one = 1; /* as libwebsockets sets its own accepted sockets */
+        setsockopt(fd, IPPROTO_TCP, TCP_NODELAY, &one, sizeof one);
+        if (admission_admit(st->door, (const struct sockaddr *)&peer, fd)) {
+            close(fd);
             continue;
         }
-        /* LWS_CALLBACK_SERVER_NEW_CLIENT_INSTANTIATED takes the ticket */
-        w->adopting = taken[i].ticket;
-        lws_adopt_socket_vhost(w->vhost, taken[i].fd); /* closes the socket on failure */
-        if (w->adopting) { /* never instantiated */
-            admission_release(w->owner->door, w->adopting);
-            w->adopting = NULL;
-            atomic_fetch_sub(&w->load, 1);
+        admission_ticket *ticket = admission_claim(st->door);
+        worker *to = least_loaded(st);
+        if (to == w) {
+            atomic_fetch_add(&w->load, 1);
+            adopt(w, fd, ticket);
+        } else if (!hand_off(to, fd, ticket)) {
+            close(fd);
+            admission_release(st->door, ticket);
         }
     }
-    free(taken);
+}
+
+/* Watch the listening socket again after a pause. */
+static void resume_listen(worker *w)
+{
+    struct epoll_event ev = {.events = EPOLLIN, .data.fd = w->owner->listen_fd};
+    epoll_ctl(w->epoll_fd, EPOLL_CTL_MOD, w->owner->listen_fd, &ev);
+    w->listen_paused = false;
 }
 
 static int on_event(struct lws *wsi, enum lws_callback_reasons reason, void *user, void *in,
@@ -487,26 +554,13 @@ static int on_event(struct lws *wsi, enum lws_callback_reasons reason, void *use
     struct lws_context *context = lws_get_context(wsi);
     worker *w = context ? lws_context_user(context) : NULL;
     stream *st = w ? w->owner : NULL;
+    if (w && reason != LWS_CALLBACK_GET_THREAD_ID)
+        w->busy = true; /* what it does may want a WRITEABLE, which no socket event announces */
     switch (reason) {
-    case LWS_CALLBACK_FILTER_NETWORK_CONNECTION: { /* accepted (the first thread): user is its
-                                                    * peer and socket */
-        const struct lws_filter_network_conn_args *peer = user;
-        if (admission_admit(st->door, (const struct sockaddr *)&peer->cli_addr, peer->accept_fd))
-            return 1;
-        return hand_off(st, peer->accept_fd) ? 1 : 0; /* 1: lws closes the original */
-    }
-    case LWS_CALLBACK_SERVER_NEW_CLIENT_INSTANTIATED: { /* the wsi of the one just admitted */
-        admission_ticket *ticket = NULL;
-        if (w->adopting) { /* handed to this thread */
-            ticket = w->adopting;
-            w->adopting = NULL;
-        } else if (w->index == 0 && (ticket = admission_claim(st->door)) != NULL) {
-            /* accepted here (only the first thread listens and claims) */
-            atomic_fetch_add(&w->load, 1);
-        }
-        lws_set_opaque_user_data(wsi, ticket);
+    case LWS_CALLBACK_SERVER_NEW_CLIENT_INSTANTIATED: /* the wsi of a socket being adopted */
+        lws_set_opaque_user_data(wsi, w->adopting);
+        w->adopting = NULL;
         return 0;
-    }
     case LWS_CALLBACK_WSI_DESTROY: /* every wsi; an admitted one has its ticket */
         if (st) {
             admission_ticket *ticket = lws_get_opaque_user_data(wsi);
@@ -515,10 +569,6 @@ static int on_event(struct lws *wsi, enum lws_callback_reasons reason, void *use
                 atomic_fetch_sub(&w->load, 1);
             }
         }
-        return 0;
-    case LWS_CALLBACK_EVENT_WAIT_CANCELLED:
-        if (w)
-            adopt_queued(w);
         return 0;
     case LWS_CALLBACK_FILTER_PROTOCOL_CONNECTION: {
         char uri[64];
@@ -549,12 +599,60 @@ static const struct lws_protocols protocols[] = {
  * thread and lifetime
  * ====================================================================== */
 
+/* The service thread. It sleeps in epoll_wait, whose cost does not grow with
+ * the sockets watched, until the batch is due, a socket has an event, another
+ * thread wakes it or HOUSEKEEPING_S has passed; runs the batch itself; and
+ * lets libwebsockets serve its sockets (lws_service with a negative timeout:
+ * one poll() that does not wait, then what it found) only when there is
+ * something for it: a socket event, a WRITEABLE asked for (busy), buffered
+ * input, or its own timers' housekeeping. Left to itself, libwebsockets
+ * sleeps in a poll() over every socket it has: at 3000 streams that was 19 %
+ * of the daemon's CPU, about 240 calls a second over 1500 sockets each (the
+ * timer, and a second wake after each long batch, since it computes its next
+ * timeout from the time before its timers ran), each sleeping call joining
+ * and leaving the wait queue of every socket. */
 static void *service(void *arg)
 {
     worker *w = arg;
-    while (!atomic_load(&w->owner->stopping))
-        if (lws_service(w->context, 0) < 0)
-            break;
+    stream *st = w->owner;
+    struct epoll_event ready[64];
+    double housekeeping = 0; /* when libwebsockets is served next with no socket event */
+    while (!atomic_load(&st->stopping)) {
+        double now = monotonic_s();
+        if (w->tick_armed && w->tick_due <= now) {
+            run_batch(w, now);
+            now = monotonic_s();
+        }
+        if (w->listen_paused && now >= w->listen_retry)
+            resume_listen(w);
+        bool serve = w->busy || lws_service_adjust_timeout(w->context, 1, 0) == 0;
+        double until = housekeeping;
+        if (w->tick_armed && w->tick_due < until)
+            until = w->tick_due;
+        if (w->listen_paused && w->listen_retry < until)
+            until = w->listen_retry;
+        double wait = serve || until <= now ? 0 : until - now;
+        struct timespec timeout = {(time_t)wait, (long)((wait - (double)(time_t)wait) * 1e9)};
+        int n = epoll_pwait2(w->epoll_fd, ready, (int)(sizeof ready / sizeof ready[0]), &timeout,
+                             NULL);
+        for (int i = 0; i < n; i++) {
+            if (ready[i].data.fd == w->wake_fd) {
+                uint64_t count;
+                if (read(w->wake_fd, &count, sizeof count) > 0)
+                    adopt_queued(w);
+            } else if (ready[i].data.fd == st->listen_fd && w->index == 0) {
+                accept_ready(w);
+            } else {
+                serve = true;
+            }
+        }
+        if (serve || w->busy || monotonic_s() >= housekeeping) {
+            w->busy = false;
+            if (lws_service(w->context, -1) < 0)
+                break;
+            housekeeping = monotonic_s() + HOUSEKEEPING_S;
+        }
+    }
     return NULL;
 }
 
@@ -580,7 +678,7 @@ static void workers_free(stream *st)
     atomic_store(&st->stopping, true);
     for (int k = 0; k < st->worker_count; k++)
         if (st->workers[k].running)
-            lws_cancel_service(st->workers[k].context);
+            wake(&st->workers[k]);
     for (int k = 0; k < st->worker_count; k++)
         if (st->workers[k].running)
             pthread_join(st->workers[k].thread, NULL);
@@ -593,6 +691,10 @@ static void workers_free(stream *st)
             admission_release(st->door, w->queue[i].ticket);
         }
         free(w->queue);
+        if (w->epoll_fd >= 0)
+            close(w->epoll_fd);
+        if (w->wake_fd >= 0)
+            close(w->wake_fd);
         grid_cache_free(w->grids);
         schedule_fini(&w->due);
         pthread_mutex_destroy(&w->lock);
@@ -608,20 +710,21 @@ int stream_start(const config *cfg, store *clips, metrics *stats, stream **strea
     stream *st = calloc(1, sizeof *st);
     int count = thread_count(cfg);
     worker *workers = calloc((size_t)count, sizeof *workers);
-    int rc = 0, probe = -1;
+    int rc = 0;
     if (st == NULL || workers == NULL) {
         free(st);
         free(workers);
         return bvhd_error_set(err, BVHD_E_NOMEM, 0, 0, "out of memory");
     }
-    *st = (stream){.cfg = cfg, .clips = clips, .stats = stats, .worker_count = count,
-                   .workers = workers};
+    *st = (stream){.cfg = cfg, .clips = clips, .stats = stats, .listen_fd = -1,
+                   .worker_count = count, .workers = workers};
     clients_init(&st->clients);
     /* the frame cache's bound is the whole stream's: each thread has its share */
     size_t cache_bytes = ((size_t)cfg->stream_cache_mb << 20) / (size_t)count;
     for (int k = 0; k < count; k++) {
         workers[k].owner = st;
         workers[k].index = k;
+        workers[k].epoll_fd = workers[k].wake_fd = -1;
         pthread_mutex_init(&workers[k].lock, NULL);
     }
     for (int k = 0; k < count; k++) {
@@ -630,14 +733,33 @@ int stream_start(const config *cfg, store *clips, metrics *stats, stream **strea
             rc = bvhd_error_set(err, BVHD_E_NOMEM, 0, 0, "out of memory");
             goto fail;
         }
+        struct epoll_event ev = {.events = EPOLLIN};
+        if ((w->epoll_fd = epoll_create1(EPOLL_CLOEXEC)) < 0 ||
+            (w->wake_fd = eventfd(0, EFD_NONBLOCK | EFD_CLOEXEC)) < 0 ||
+            (ev.data.fd = w->wake_fd,
+             epoll_ctl(w->epoll_fd, EPOLL_CTL_ADD, w->wake_fd, &ev) < 0)) {
+            rc = bvhd_error_set(err, BVHD_E_INTERNAL, 0, 0,
+                                "cannot start the stream thread: %s", strerror(errno));
+            goto fail;
+        }
     }
     lws_set_log_level(LLL_ERR, log_library);
-    /* libwebsockets would only log a busy port: find out first, and say so */
-    if ((probe = listen_socket(cfg->bind, cfg->ws_port, NULL, err)) < 0) {
-        rc = probe;
+    /* the stream port is bvhd's own socket (the first thread accepts on it and
+     * hands each connection to a libwebsockets context), so a busy port is said
+     * as the HTTP port's is; the backlog as libwebsockets' own (SOMAXCONN) */
+    if ((st->listen_fd = listen_socket(cfg->bind, cfg->ws_port, NULL, err)) < 0) {
+        rc = st->listen_fd;
+        st->listen_fd = -1;
         goto fail;
     }
-    close(probe);
+    listen(st->listen_fd, SOMAXCONN);
+    fcntl(st->listen_fd, F_SETFL, fcntl(st->listen_fd, F_GETFL) | O_NONBLOCK);
+    struct epoll_event listening = {.events = EPOLLIN, .data.fd = st->listen_fd};
+    if (epoll_ctl(workers[0].epoll_fd, EPOLL_CTL_ADD, st->listen_fd, &listening) < 0) {
+        rc = bvhd_error_set(err, BVHD_E_INTERNAL, 0, 0, "cannot start the stream thread: %s",
+                            strerror(errno));
+        goto fail;
+    }
     if ((st->door = admission_new(cfg)) == NULL) {
         rc = bvhd_error_set(err, BVHD_E_NOMEM, 0, 0, "out of memory");
         goto fail;
@@ -648,14 +770,9 @@ int stream_start(const config *cfg, store *clips, metrics *stats, stream **strea
     st->retry.secs_since_valid_hangup = (uint16_t)sizes->hangup_s;
     struct lws_context_creation_info info;
     memset(&info, 0, sizeof info);
-    info.port = cfg->ws_port;
-    /* an IPv4 bind address is only honoured with IPv6 off */
-    const char *bind_address = strcmp(cfg->bind, "localhost") == 0 ? "127.0.0.1" : cfg->bind;
-    info.iface = bind_address;
+    info.port = CONTEXT_PORT_NO_LISTEN_SERVER; /* servers that only adopt */
     info.protocols = protocols;
     info.options = LWS_SERVER_OPTION_VALIDATE_UTF8;
-    if (strchr(bind_address, ':') == NULL)
-        info.options |= LWS_SERVER_OPTION_DISABLE_IPV6;
     info.retry_and_idle_policy = &st->retry;
     info.ka_time = 0;
     /* a header buffer for every connection admitted to its handshake (admission.c refuses
@@ -668,26 +785,19 @@ int stream_start(const config *cfg, store *clips, metrics *stats, stream **strea
     for (int k = 0; k < count; k++) {
         worker *w = &workers[k];
         info.user = w;
-        if (k > 0) { /* a server that only adopts what the first thread accepted */
-            info.port = CONTEXT_PORT_NO_LISTEN_SERVER;
-            info.iface = NULL;
-        }
         if ((w->context = lws_create_context(&info)) == NULL) {
-            rc = k ? bvhd_error_set(err, BVHD_E_INTERNAL, 0, 0,
-                                    "cannot start WebSocket service thread %d", k + 1)
-                   : bvhd_error_set(err, BVHD_E_IO, 0, 0,
-                                    "cannot listen for WebSocket on %s port %d", cfg->bind,
-                                    cfg->ws_port);
+            rc = bvhd_error_set(err, BVHD_E_INTERNAL, 0, 0,
+                                "cannot start WebSocket service thread %d", k + 1);
             goto fail;
         }
         w->vhost = lws_get_vhost_by_name(w->context, "default");
-        if (k > 0 && w->vhost == NULL) {
+        if (w->vhost == NULL) {
             rc = bvhd_error_set(err, BVHD_E_INTERNAL, 0, 0,
                                 "cannot start WebSocket service thread %d", k + 1);
             goto fail;
         }
     }
-    st->port = workers[0].vhost ? lws_get_vhost_listen_port(workers[0].vhost) : cfg->ws_port;
+    st->port = listen_port(st->listen_fd);
     for (int k = 0; k < count; k++) {
         if (pthread_create(&workers[k].thread, NULL, service, &workers[k])) {
             rc = bvhd_error_set(err, BVHD_E_INTERNAL, 0, 0, "cannot start the stream thread");
@@ -699,6 +809,8 @@ int stream_start(const config *cfg, store *clips, metrics *stats, stream **strea
     return 0;
 fail:
     workers_free(st);
+    if (st->listen_fd >= 0)
+        close(st->listen_fd);
     admission_free(st->door);
     clients_fini(&st->clients);
     free(st);
@@ -715,6 +827,7 @@ void stream_stop(stream *st)
     if (st == NULL)
         return;
     workers_free(st); /* every thread joined, every connection closed */
+    close(st->listen_fd);
     admission_free(st->door);
     clients_fini(&st->clients);
     free(st);
