@@ -150,6 +150,7 @@ void session_set_grid(session *ss, grid_cache *grids)
 
 static void end_subscription(session *ss)
 {
+    ss->store_seen = 0;
     grid_release(ss->grid);
     ss->grid = NULL;
     vmc_stop(ss); /* a mirror belongs to its subscription */
@@ -178,9 +179,15 @@ static void ik_off(session *ss)
 
 /* Make sure the binding holds the clip's current entry: end the
  * subscription when the clip was deleted, rebind (and re-resolve IK) when
- * it was replaced. False when the subscription ended. */
+ * it was replaced. False when the subscription ended. With no publish or
+ * remove since the binding was last found current, it still is: no lookup
+ * (which takes the store's lock and a reference, lines every stream thread
+ * and the HTTP threads write: 3 % of the stream thread's CPU per frame). */
 static bool follow_clip(session *ss, double now)
 {
+    unsigned long generation = store_generation(ss->clips); /* read before the lookup */
+    if (generation == ss->store_seen)
+        return true;
     store_entry *current = store_get(ss->clips, ss->clip_id);
     if (current == NULL) {
         send_error(ss, API_E_CLIP_DELETED, "clip '%s' was deleted; the stream has ended",
@@ -190,6 +197,7 @@ static bool follow_clip(session *ss, double now)
     }
     if (current == ss->bound.entry) {
         store_entry_release(current);
+        ss->store_seen = generation;
         return true;
     }
     const bvh_clip *clip = current->clip;
@@ -215,6 +223,7 @@ static bool follow_clip(session *ss, double now)
         vmc_stop(ss);
         send_core_error(ss, "vmc is off: the clip was replaced: ", &err);
     }
+    ss->store_seen = generation;
     return true;
 }
 

@@ -76,6 +76,7 @@ typedef struct {
 
     bool subscribed;
     char clip_id[API_ID_MAX + 1];
+    unsigned long store_seen;   /* store_generation when the binding was last current; 0: look */
     bool binary;
     int binary_version;
     player play;

@@ -2,6 +2,7 @@
 #include "server/store.h"
 
 #include <pthread.h>
+#include <stdatomic.h>
 #include <stdbool.h>
 #include <stdlib.h>
 #include <string.h>
@@ -14,7 +15,7 @@ struct store {
     pthread_rwlock_t lock;
     store_entry **entries; /* sorted by id */
     size_t count, capacity;
-    unsigned long generation;
+    atomic_ulong generation; /* written under the write lock; read without a lock */
     int json_precision;
     frame_cache *cache;    /* one reference; each published entry holds one more */
 };
@@ -170,7 +171,7 @@ int store_publish(store *s, store_entry *entry)
 {
     store_entry *old = NULL;
     pthread_rwlock_wrlock(&s->lock);
-    entry->generation = ++s->generation;
+    entry->generation = atomic_fetch_add(&s->generation, 1) + 1;
     if (entry->cache == NULL) { /* before any other thread can see the entry */
         entry->cache = s->cache;
         frame_cache_retain(s->cache);
@@ -210,7 +211,7 @@ int store_remove(store *s, const char *id)
         old = s->entries[at];
         memmove(s->entries + at, s->entries + at + 1, (s->count - at - 1) * sizeof *s->entries);
         s->count--;
-        s->generation++;
+        atomic_fetch_add(&s->generation, 1);
     }
     pthread_rwlock_unlock(&s->lock);
     store_entry_release(old);
@@ -246,6 +247,11 @@ store_entry **store_list(store *s, size_t *count_out)
     pthread_rwlock_unlock(&s->lock);
     *count_out = count;
     return list;
+}
+
+unsigned long store_generation(const store *s)
+{
+    return atomic_load_explicit(&s->generation, memory_order_acquire);
 }
 
 size_t store_count(store *s)

@@ -90,6 +90,11 @@ store_entry **store_list(store *s, size_t *count_out);
 /* Number of clips. */
 size_t store_count(store *s);
 
+/* A number that changes with every publish and remove, read without the
+ * lock: while it stays the same, every id still names the entry it named
+ * (a stream checks it each frame instead of looking its clip up). */
+unsigned long store_generation(const store *s);
+
 /* Global positions (joint_count × 3) and orientations (joint_count × 4) of
  * clip frame n (0 <= n < frame_count) into caller buffers: FK computed now
  * (fk_frame, no allocation). This is the one way code outside the store

@@ -232,6 +232,57 @@ static void test_replaced_clip_rebinds_everything(void **state)
     assert_int_equal(f->rec.ended, 1); /* the connection dropped its waiting frame */
 }
 
+/* A stream looks its clip up only when the store has changed since it last
+ * found its binding current (store_generation): a change to another clip
+ * costs it one lookup, a resubscription looks afresh, and a replacement of
+ * its own clip is followed at the next frame. */
+static size_t frame_joints(fixture *f)
+{
+    json_t *frame = last_frame(f);
+    size_t n = json_array_size(json_object_get(frame, "positions"));
+    json_decref(frame);
+    return n;
+}
+
+static void test_follows_the_store_generation(void **state)
+{
+    fixture *f = *state;
+    unsigned long g0 = store_generation(f->clips);
+    store_entry_release(store_get(f->clips, "reach"));
+    assert_true(store_generation(f->clips) == g0); /* a lookup changes nothing */
+    say(f, "{\"type\":\"subscribe\",\"clip\":\"reach\",\"fps\":30}");
+    tick(f, 0);
+    size_t reach_joints = frame_joints(f);
+    assert_true(reach_joints > 4);
+    store_entry_release(support_publish(f->clips, "other", support_tiny_bvh));
+    assert_true(store_generation(f->clips) > g0);
+    tick(f, 1.0 / 30);
+    assert_int_equal(frame_joints(f), reach_joints); /* another clip: the same binding */
+    say(f, "{\"type\":\"subscribe\",\"clip\":\"victim\",\"fps\":30}");
+    tick(f, 0);
+    store_entry_release(support_publish(f->clips, "reach", support_tiny_bvh));
+    tick(f, 1.0 / 30);
+    assert_int_equal(frame_joints(f), reach_joints); /* victim is not reach */
+    say(f, "{\"type\":\"subscribe\",\"clip\":\"reach\",\"fps\":30}");
+    tick(f, 0);
+    assert_int_equal(frame_joints(f), 3); /* the replacement, looked up afresh */
+    for (int i = 0; i < 3; i++)
+        tick(f, 1.0 / 30);
+    store_entry_release(support_publish(f->clips, "reach", support_four_bvh));
+    tick(f, 1.0 / 30);
+    assert_int_equal(frame_joints(f), 4); /* followed at the next frame */
+    unsigned long g1 = store_generation(f->clips);
+    assert_int_equal(store_remove(f->clips, "other"), 0);
+    assert_true(store_generation(f->clips) > g1);
+    tick(f, 1.0 / 30);
+    assert_int_equal(frame_joints(f), 4);
+    int mark = f->rec.control_count;
+    assert_int_equal(store_remove(f->clips, "reach"), 0);
+    tick(f, 1.0 / 30);
+    assert_string_equal(field(last_control(f, mark), "code"), "clip_deleted");
+    assert_false(f->ss.subscribed);
+}
+
 /* The stream's ik and POST /ik are one decoder and one solver call: the
  * same request, limits included, gives the same error. */
 static void test_ik_is_post_ik(void **state)
@@ -561,6 +612,7 @@ int main(void)
     const struct CMUnitTest tests[] = {
         cmocka_unit_test_setup_teardown(test_hello_subscribe_frames, setup, teardown),
         cmocka_unit_test_setup_teardown(test_replaced_clip_rebinds_everything, setup, teardown),
+        cmocka_unit_test_setup_teardown(test_follows_the_store_generation, setup, teardown),
         cmocka_unit_test_setup_teardown(test_ik_is_post_ik, setup, teardown),
         cmocka_unit_test_setup_teardown(test_seek_acks_report_the_state, setup, teardown),
         cmocka_unit_test_setup_teardown(test_end_follows_the_last_frame, setup, teardown),
