@@ -69,20 +69,23 @@ typedef struct {
     int target_count;
 } session_vmc;
 
+/* What each frame reads comes first, in a few cache lines; the large
+ * fields that only messages touch (the clip id, the IK goal, 12.6 kB, the
+ * VMC target) come last. With thousands of streams a batch reads each
+ * session once per frame, so spreading the first over the struct cost a
+ * cache and TLB miss per line. */
 typedef struct {
     store *clips;
     int json_precision;
     session_io io;
 
     bool subscribed;
-    char clip_id[API_ID_MAX + 1];
     unsigned long store_seen;   /* store_generation when the binding was last current; 0: look */
     bool binary;
     int binary_version;
     player play;
     binding bound;
     bool ik_on;                 /* `goal` applies (bound.plan is its resolution) */
-    ik_goal goal;
 
     grid_cache *grids;          /* shared frames (session_set_grid); NULL: none */
     grid *grid;                 /* the grid of the subscription, when shared */
@@ -90,11 +93,14 @@ typedef struct {
 
     session_vmc vmc;            /* the operator's settings (session_set_vmc) */
     void *vmc_sink;             /* the mirror's destination; NULL: not mirroring */
-    char vmc_to[SESSION_VMC_TARGET_MAX];
     double vmc_metres_per_unit; /* asked for; <= 0: the rig taken as 1.7 m tall */
     vmc_pose_plan *vmc_plan;    /* on the bound clip */
     double vmc_started, vmc_last_sent;
     bool vmc_send_failed;       /* the first failure was reported */
+
+    char clip_id[API_ID_MAX + 1];
+    char vmc_to[SESSION_VMC_TARGET_MAX];
+    ik_goal goal;
 } session;
 
 /* A new session on `clips`: nothing subscribed. */

@@ -111,12 +111,13 @@ typedef struct worker {
     double listen_retry;
 } worker;
 
+/* What a frame touches first (the session's hot part opens it, session.h),
+ * so a batch reads a few adjacent cache lines per connection. */
 typedef struct connection {
     struct lws *wsi;
     worker *owner;
     clients_entry counters;       /* id, frames sent and dropped (/metrics) */
     schedule_item due;            /* monotonic s (schedule.h) */
-    session protocol;
 
     /* messages, each with LWS_PRE headroom (grid.h), each a reference */
     grid_frame *pending;          /* the one frame waiting to be written */
@@ -128,6 +129,7 @@ typedef struct connection {
     size_t rx_length;
     double rate_window;
     int rate_count;
+    session protocol;
 } connection;
 
 struct stream {
