@@ -16,15 +16,9 @@ static void place(schedule *s, size_t i, schedule_slot slot)
     slot.item->index = (long)i;
 }
 
-/* Move the slot at i up or down to where it belongs (a hole moves, the
- * slot is written once). */
-static void fix(schedule *s, size_t i)
+/* Move `moving` down from slot i to where it belongs below it. */
+static void sift_down(schedule *s, size_t i, schedule_slot moving)
 {
-    schedule_slot moving = s->heap[i];
-    while (i > 0 && moving.due < s->heap[(i - 1) / 2].due) {
-        place(s, i, s->heap[(i - 1) / 2]);
-        i = (i - 1) / 2;
-    }
     for (;;) {
         size_t child = 2 * i + 1;
         if (child >= s->count)
@@ -37,6 +31,18 @@ static void fix(schedule *s, size_t i)
         i = child;
     }
     place(s, i, moving);
+}
+
+/* Move the slot at i up or down to where it belongs (a hole moves, the
+ * slot is written once). */
+static void fix(schedule *s, size_t i)
+{
+    schedule_slot moving = s->heap[i];
+    while (i > 0 && moving.due < s->heap[(i - 1) / 2].due) {
+        place(s, i, s->heap[(i - 1) / 2]);
+        i = (i - 1) / 2;
+    }
+    sift_down(s, i, moving);
 }
 
 void schedule_remove(schedule *s, schedule_item *item)
@@ -72,6 +78,50 @@ bool schedule_put(schedule *s, schedule_item *item, double due)
     item->index = (long)s->count++;
     fix(s, s->count - 1);
     return true;
+}
+
+/* The items live in their connections, out of cache by the time they are
+ * due: while writing one, ask for the one AHEAD slots on. */
+enum { AHEAD = 8 };
+
+size_t schedule_take(schedule *s, double limit, schedule_item **out, size_t max)
+{
+    size_t due = 0;
+    for (size_t i = 0; i < s->count; i++)
+        due += s->heap[i].due <= limit;
+    if (due > max)
+        due = max;
+    size_t taken = 0;
+    size_t log2n = 1;
+    while ((size_t)1 << log2n < s->count)
+        log2n++;
+    if (due * log2n < s->count) { /* a few of many: one by one, O(due log n) */
+        while (taken < due) {
+            schedule_item *first = s->heap[0].item;
+            schedule_remove(s, first);
+            out[taken++] = first;
+        }
+        return taken;
+    }
+    /* most of them: split the array in one pass, then rebuild the heap of
+     * what is left (Floyd: sift down from the last parent), O(n) */
+    size_t kept = 0;
+    for (size_t i = 0; i < s->count; i++) {
+        if (i + AHEAD < s->count)
+            __builtin_prefetch(s->heap[i + AHEAD].item, 1);
+        schedule_slot slot = s->heap[i];
+        if (slot.due <= limit && taken < due) {
+            slot.item->index = -1;
+            out[taken++] = slot.item;
+        } else {
+            slot.item->index = (long)kept;
+            s->heap[kept++] = slot;
+        }
+    }
+    s->count = kept;
+    for (size_t i = kept / 2; i-- > 0;)
+        sift_down(s, i, s->heap[i]);
+    return taken;
 }
 
 schedule_item *schedule_first(const schedule *s)

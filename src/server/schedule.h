@@ -41,6 +41,14 @@ void schedule_remove(schedule *s, schedule_item *item);
 /* The item due first, or NULL when none is scheduled. */
 schedule_item *schedule_first(const schedule *s);
 
+/* Take up to `max` of the items due at or before `limit` out of the
+ * schedule into out[] (in no promised order; each gets index -1) and
+ * return how many. The rest stay scheduled. It reads the heap's due times,
+ * which are contiguous, and touches each taken item once: a batch of n
+ * items all due costs O(n), where taking them one by one moved each
+ * replacement down the whole heap. */
+size_t schedule_take(schedule *s, double limit, schedule_item **out, size_t max);
+
 /* Free the heap (the items are the caller's). */
 void schedule_fini(schedule *s);
 

@@ -97,6 +97,8 @@ typedef struct worker {
     schedule due;                  /* the connections' next frames */
     double tick_due;               /* monotonic s: the batch for the first is run */
     bool tick_armed;
+    schedule_item **batch;         /* the connections of the batch being run */
+    size_t batch_capacity;
     int epoll_fd;                  /* the loop sleeps on it: its sockets, wake_fd, [0] listen */
     int wake_fd;                   /* eventfd: another thread has handed it sockets, or stop */
     bool busy;                     /* libwebsockets has work that no socket event announces */
@@ -245,22 +247,62 @@ static void arm(worker *st)
         st->tick_due = first->due;
 }
 
-/* Run every connection due within BATCH_EARLY_S, then arm for the next. */
+/* Ask for what a frame reads of connection c: its hot part (the order of
+ * connection and session: everything before the session's clip id), and
+ * the lines of its struct lws that lws_partial_buffered and lws_write read,
+ * which libwebsockets keeps opaque: in 4.1.6 (perf annotate) +0x0, +0xc8,
+ * +0x278, +0x2d0, +0x30c, +0x337 (another version only loses the gain).
+ * Thousands of connections do not stay in cache from one frame to the
+ * next, and each of these lines was a miss. */
+enum { BATCH_AHEAD = 4 };
+
+static void prefetch_connection(const connection *c)
+{
+    const char *p = (const char *)c;
+    const char *end = (const char *)&c->protocol + offsetof(session, clip_id);
+    for (; p < end; p += 64)
+        __builtin_prefetch(p);
+}
+
+static void prefetch_wsi(const struct lws *wsi)
+{
+    static const unsigned short lines[] = {0x0, 0xc0, 0x240, 0x2c0, 0x300};
+    for (size_t k = 0; k < sizeof lines / sizeof lines[0]; k++)
+        __builtin_prefetch((const char *)wsi + lines[k]);
+}
+
+/* Run every connection due within BATCH_EARLY_S, then arm for the next.
+ * They are taken out of the schedule at once (schedule_take), so that the
+ * ones after the one being run can be fetched ahead of it; each puts
+ * itself back (io_schedule) for its next frame. One due again at once (a
+ * schedule catching up) runs in the next batch, after libwebsockets has
+ * been served. */
 static void run_batch(worker *st, double now)
 {
     double realtime = realtime_s();
+    if (st->batch_capacity < st->due.count) {
+        schedule_item **grown = realloc(st->batch, st->due.count * sizeof *grown);
+        if (grown) { /* else a smaller batch: the rest are due at once */
+            st->batch = grown;
+            st->batch_capacity = st->due.count;
+        }
+    }
+    schedule_item *one, **items = st->batch_capacity ? st->batch : &one;
+    size_t n = schedule_take(&st->due, now + BATCH_EARLY_S, items,
+                             st->batch_capacity ? st->batch_capacity : 1);
     st->in_batch = true;
     st->batch_now = now;
-    /* each connection at most twice (a schedule catching up is due again at once) */
-    schedule_item *first;
-    for (size_t runs = 2 * st->due.count + 2; runs > 0 && (first = schedule_first(&st->due)) &&
-                                              first->due <= now + BATCH_EARLY_S; runs--) {
-        connection *c = lws_container_of(first, connection, due);
-        /* it stays in the heap (a reschedule moves it once); unrescheduled, it goes */
-        double was_due = first->due;
+    for (size_t i = 0; i < n && i < BATCH_AHEAD; i++)
+        prefetch_connection(lws_container_of(items[i], connection, due));
+    /* nothing a connection does here closes another (a failed write is
+     * closed in its next WRITEABLE), so the taken ones all stay valid */
+    for (size_t i = 0; i < n; i++) {
+        if (i + BATCH_AHEAD < n)
+            prefetch_connection(lws_container_of(items[i + BATCH_AHEAD], connection, due));
+        if (i + 1 < n) /* its connection was asked for BATCH_AHEAD ago */
+            prefetch_wsi(lws_container_of(items[i + 1], connection, due)->wsi);
+        connection *c = lws_container_of(items[i], connection, due);
         session_on_timer(&c->protocol, now, realtime);
-        if (first->index >= 0 && first->due == was_due)
-            schedule_remove(&st->due, first);
     }
     st->in_batch = false;
     arm(st);
@@ -693,6 +735,7 @@ static void workers_free(stream *st)
             admission_release(st->door, w->queue[i].ticket);
         }
         free(w->queue);
+        free(w->batch);
         if (w->epoll_fd >= 0)
             close(w->epoll_fd);
         if (w->wake_fd >= 0)
