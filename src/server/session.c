@@ -169,6 +169,8 @@ void session_fini(session *ss)
         grid_frame_release(ss->own[i]);
         ss->own[i] = NULL;
     }
+    free(ss->goal);
+    ss->goal = NULL;
 }
 
 static void ik_off(session *ss)
@@ -209,7 +211,7 @@ static bool follow_clip(session *ss, double now)
         end_subscription(ss);
         return false;
     }
-    int rc = binding_rebind(&ss->bound, current, ss->ik_on ? &ss->goal : NULL, &err);
+    int rc = binding_rebind(&ss->bound, current, ss->ik_on ? ss->goal : NULL, &err);
     if (rc == BVHD_E_NOMEM) {
         send_error(ss, API_E_NO_MEMORY, "out of memory; the stream has ended");
         end_subscription(ss);
@@ -403,11 +405,16 @@ static void on_subscribe(session *ss, const api_message *m, double now, double r
 static void on_ik(session *ss, const api_message *m, double now, double realtime)
 {
     bvhd_error err = {0};
+    /* held apart: most streams never ask for IK, and a goal is 12.6 kB */
+    if (ss->goal == NULL && (ss->goal = malloc(sizeof *ss->goal)) == NULL) {
+        send_error(ss, API_E_NO_MEMORY, "out of memory");
+        return;
+    }
     if (binding_set_goal(&ss->bound, &m->as.ik, &err)) {
         send_core_error(ss, "", &err); /* the IK in use, if any, goes on */
         return;
     }
-    ss->goal = m->as.ik;
+    *ss->goal = m->as.ik;
     ss->ik_on = true;
     emit_state(ss, now, realtime); /* show the new pose even while paused */
 }

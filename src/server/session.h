@@ -69,11 +69,10 @@ typedef struct {
     int target_count;
 } session_vmc;
 
-/* What each frame reads comes first, in a few cache lines; the large
- * fields that only messages touch (the clip id, the IK goal, 12.6 kB, the
- * VMC target) come last. With thousands of streams a batch reads each
- * session once per frame, so spreading the first over the struct cost a
- * cache and TLB miss per line. */
+/* What each frame reads comes first, in a few cache lines; the fields that
+ * only messages touch (the clip id, the VMC target) come last. With
+ * thousands of streams a batch reads each session once per frame, so
+ * spreading the first over the struct cost a cache and TLB miss per line. */
 typedef struct {
     store *clips;
     int json_precision;
@@ -85,7 +84,7 @@ typedef struct {
     int binary_version;
     player play;
     binding bound;
-    bool ik_on;                 /* `goal` applies (bound.plan is its resolution) */
+    bool ik_on;                 /* `*goal` applies (bound.plan is its resolution) */
 
     grid_cache *grids;          /* shared frames (session_set_grid); NULL: none */
     grid *grid;                 /* the grid of the subscription, when shared */
@@ -100,7 +99,7 @@ typedef struct {
 
     char clip_id[API_ID_MAX + 1];
     char vmc_to[SESSION_VMC_TARGET_MAX];
-    ik_goal goal;
+    ik_goal *goal;              /* the last ik message's (12.6 kB: allocated by the first) */
 } session;
 
 /* A new session on `clips`: nothing subscribed. */
