@@ -31,6 +31,7 @@
 #include <errno.h>
 #include <fcntl.h>
 #include <libwebsockets.h>
+#include <math.h>
 #include <netinet/in.h>
 #include <netinet/tcp.h>
 #include <pthread.h>
@@ -58,8 +59,8 @@
 static const double BATCH_EARLY_S = 0.002;
 /* libwebsockets is served at least this often with no socket ready: its own
  * timers (handshake, ping and close timeouts, all whole seconds) run at most
- * this late */
-static const double HOUSEKEEPING_S = 0.1;
+ * this late; a thread with no connection wakes only every IDLE */
+static const double HOUSEKEEPING_S = 0.1, HOUSEKEEPING_IDLE_S = 5.0;
 
 _Static_assert(LWS_PRE <= GRID_HEADROOM, "grid frames keep room for the WebSocket header");
 
@@ -643,6 +644,25 @@ static const struct lws_protocols protocols[] = {
  * thread and lifetime
  * ====================================================================== */
 
+/* epoll_pwait2 (a wait to the nanosecond) where the kernel (5.11) and a
+ * container's seccomp profile allow it; else epoll_wait, the wait rounded
+ * up to the millisecond (a batch then runs up to 1 ms late). */
+static atomic_bool no_pwait2;
+
+static int wait_events(int epoll_fd, struct epoll_event *ready, int max, double wait_s)
+{
+    if (!atomic_load_explicit(&no_pwait2, memory_order_relaxed)) {
+        struct timespec timeout = {(time_t)wait_s,
+                                   (long)((wait_s - (double)(time_t)wait_s) * 1e9)};
+        int n = epoll_pwait2(epoll_fd, ready, max, &timeout, NULL);
+        if (n >= 0 || (errno != ENOSYS && errno != EPERM))
+            return n;
+        atomic_store_explicit(&no_pwait2, true, memory_order_relaxed);
+    }
+    double ms = ceil(wait_s * 1000.0);
+    return epoll_wait(epoll_fd, ready, max, ms < 60000 ? (int)ms : 60000);
+}
+
 /* The service thread. It sleeps in epoll_wait, whose cost does not grow with
  * the sockets watched, until the batch is due, a socket has an event, another
  * thread wakes it or HOUSEKEEPING_S has passed; runs the batch itself; and
@@ -676,9 +696,7 @@ static void *service(void *arg)
         if (w->listen_paused && w->listen_retry < until)
             until = w->listen_retry;
         double wait = serve || until <= now ? 0 : until - now;
-        struct timespec timeout = {(time_t)wait, (long)((wait - (double)(time_t)wait) * 1e9)};
-        int n = epoll_pwait2(w->epoll_fd, ready, (int)(sizeof ready / sizeof ready[0]), &timeout,
-                             NULL);
+        int n = wait_events(w->epoll_fd, ready, (int)(sizeof ready / sizeof ready[0]), wait);
         for (int i = 0; i < n; i++) {
             if (ready[i].data.fd == w->wake_fd) {
                 uint64_t count;
@@ -694,7 +712,8 @@ static void *service(void *arg)
             w->busy = false;
             if (lws_service(w->context, -1) < 0)
                 break;
-            housekeeping = monotonic_s() + HOUSEKEEPING_S;
+            housekeeping = monotonic_s() +
+                           (atomic_load(&w->load) ? HOUSEKEEPING_S : HOUSEKEEPING_IDLE_S);
         }
     }
     return NULL;
