@@ -1,6 +1,6 @@
 /* schedule.h - which stream connection is due next: a min-heap on due time.
  *
- * The stream arms one libwebsockets timer for the first item instead of one
+ * Each stream thread keeps one timer, for the first item, instead of one
  * timer per connection (libwebsockets keeps its timers in a sorted list, so
  * thousands of per-connection timers cost a walk of that list per frame).
  * Items are embedded in their owner (container_of). One thread uses a

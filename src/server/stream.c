@@ -61,6 +61,8 @@ static const double BATCH_EARLY_S = 0.002;
  * timers (handshake, ping and close timeouts, all whole seconds) run at most
  * this late; a thread with no connection wakes only every IDLE */
 static const double HOUSEKEEPING_S = 0.1, HOUSEKEEPING_IDLE_S = 5.0;
+/* connections the first thread accepts before it turns to its own again */
+enum { ACCEPTS_PER_WAKE = 64 };
 
 _Static_assert(LWS_PRE <= GRID_HEADROOM, "grid frames keep room for the WebSocket header");
 
@@ -111,7 +113,7 @@ typedef struct worker {
     handoff *queue;
     size_t queued, queue_capacity;
     bool listen_paused;            /* [0]: accept failed (out of descriptors): retry later */
-    double listen_retry;
+    double listen_retry, accept_warned;
 } worker;
 
 /* What a frame touches first (the session's hot part opens it, session.h),
@@ -267,7 +269,7 @@ static void prefetch_connection(const connection *c)
 
 static void prefetch_wsi(const struct lws *wsi)
 {
-    static const unsigned short lines[] = {0x0, 0xc0, 0x240, 0x2c0, 0x300};
+    static const unsigned short lines[] = {0x0, 0xc8, 0x278, 0x2d0, 0x30c, 0x337};
     for (size_t k = 0; k < sizeof lines / sizeof lines[0]; k++)
         __builtin_prefetch((const char *)wsi + lines[k]);
 }
@@ -276,16 +278,17 @@ static void prefetch_wsi(const struct lws *wsi)
  * They are taken out of the schedule at once (schedule_take), so that the
  * ones after the one being run can be fetched ahead of it; each puts
  * itself back (io_schedule) for its next frame. One due again at once (a
- * schedule catching up) runs in the next batch, after libwebsockets has
- * been served. */
+ * schedule catching up) runs in the next batch, on the service loop's next
+ * turn, which does not sleep. */
 static void run_batch(worker *st, double now)
 {
     double realtime = realtime_s();
     if (st->batch_capacity < st->due.count) {
-        schedule_item **grown = realloc(st->batch, st->due.count * sizeof *grown);
+        size_t capacity = st->due.count + st->due.count / 2 + 16;
+        schedule_item **grown = realloc(st->batch, capacity * sizeof *grown);
         if (grown) { /* else a smaller batch: the rest are due at once */
             st->batch = grown;
-            st->batch_capacity = st->due.count;
+            st->batch_capacity = capacity;
         }
     }
     schedule_item *one, **items = st->batch_capacity ? st->batch : &one;
@@ -475,7 +478,11 @@ static void adopt(worker *w, int fd, admission_ticket *ticket)
     if (wsi) {
         struct epoll_event ev = {.events = EPOLLIN | EPOLLOUT | EPOLLRDHUP | EPOLLET,
                                  .data.fd = fd};
-        epoll_ctl(w->epoll_fd, EPOLL_CTL_ADD, fd, &ev); /* a socket closes out of the set */
+        /* a socket leaves the set when it is closed; one that cannot join it
+         * (fs.epoll.max_user_watches) would be served only by housekeeping:
+         * close it */
+        if (epoll_ctl(w->epoll_fd, EPOLL_CTL_ADD, fd, &ev) < 0)
+            lws_set_timeout(wsi, PENDING_TIMEOUT_CLOSE_SEND, LWS_TO_KILL_ASYNC);
     }
     w->busy = true; /* its handshake may wait in libwebsockets already */
 }
@@ -547,22 +554,44 @@ static bool hand_off(worker *to, int fd, admission_ticket *ticket)
  * ask admission.c about each (a refused one has had its 503) and give it to
  * the least loaded thread. Out of descriptors, stop watching the socket for
  * a moment (it would stay readable and spin the loop). */
+static bool accept_error_is_transient(int error)
+{
+    /* accept(2): errors of the connection taken, or already pending on it */
+    switch (error) {
+    case EINTR: case ECONNABORTED: case EPROTO: case ENETDOWN: case ENOPROTOOPT:
+    case EHOSTDOWN: case ENONET: case EHOSTUNREACH: case EOPNOTSUPP: case ENETUNREACH:
+    case EPERM:
+        return true;
+    default:
+        return false;
+    }
+}
+
 static void accept_ready(worker *w)
 {
     stream *st = w->owner;
-    for (;;) {
+    /* the socket is watched level-triggered: what is left waits for the next
+     * wake, after this thread's own batch and connections */
+    for (int accepted = 0; accepted < ACCEPTS_PER_WAKE; accepted++) {
         struct sockaddr_storage peer;
         socklen_t peer_length = sizeof peer;
         int fd = accept4(st->listen_fd, (struct sockaddr *)&peer, &peer_length,
                          SOCK_NONBLOCK | SOCK_CLOEXEC);
         if (fd < 0) {
-            if (errno == EINTR || errno == ECONNABORTED)
+            int error = errno;
+            if (accept_error_is_transient(error))
                 continue;
-            if (errno != EAGAIN && errno != EWOULDBLOCK) {
+            if (error != EAGAIN && error != EWOULDBLOCK) { /* EMFILE, ENFILE, ENOBUFS, ENOMEM */
                 struct epoll_event ev = {.events = 0, .data.fd = st->listen_fd};
                 epoll_ctl(w->epoll_fd, EPOLL_CTL_MOD, st->listen_fd, &ev);
                 w->listen_paused = true;
-                w->listen_retry = monotonic_s() + HOUSEKEEPING_S;
+                double now = monotonic_s();
+                w->listen_retry = now + HOUSEKEEPING_S;
+                if (now >= w->accept_warned + 10.0) {
+                    w->accept_warned = now;
+                    fprintf(stderr, "bvhd: stream: cannot accept a connection: %s; retrying "
+                                    "every %.1f s\n", strerror(error), HOUSEKEEPING_S);
+                }
             }
             return;
         }
@@ -615,6 +644,8 @@ static int on_event(struct lws *wsi, enum lws_callback_reasons reason, void *use
             }
         }
         return 0;
+    case LWS_CALLBACK_HTTP: /* a request that is no upgrade: closed, no answer */
+        return 1;
     case LWS_CALLBACK_FILTER_PROTOCOL_CONNECTION: {
         char uri[64];
         if (lws_hdr_copy(wsi, uri, sizeof uri, WSI_TOKEN_GET_URI) <= 0 || strcmp(uri, "/stream") != 0)
@@ -697,6 +728,7 @@ static void *service(void *arg)
             until = w->listen_retry;
         double wait = serve || until <= now ? 0 : until - now;
         int n = wait_events(w->epoll_fd, ready, (int)(sizeof ready / sizeof ready[0]), wait);
+        bool socket_event = false;
         for (int i = 0; i < n; i++) {
             if (ready[i].data.fd == w->wake_fd) {
                 uint64_t count;
@@ -705,13 +737,20 @@ static void *service(void *arg)
             } else if (ready[i].data.fd == st->listen_fd && w->index == 0) {
                 accept_ready(w);
             } else {
-                serve = true;
+                serve = socket_event = true;
             }
         }
         if (serve || w->busy || monotonic_s() >= housekeeping) {
             w->busy = false;
-            if (lws_service(w->context, -1) < 0)
+            if (lws_service(w->context, -1) < 0) {
+                fprintf(stderr, "bvhd: stream thread %d: libwebsockets' service failed; the "
+                                "thread stops\n", w->index + 1);
                 break;
+            }
+            /* what it read may have made it want to write without a callback
+             * to bvhd (a pong, buffered output): one more pass, at once */
+            if (socket_event)
+                w->busy = true;
             housekeeping = monotonic_s() +
                            (atomic_load(&w->load) ? HOUSEKEEPING_S : HOUSEKEEPING_IDLE_S);
         }
@@ -816,10 +855,11 @@ int stream_start(const config *cfg, store *clips, metrics *stats, stream **strea
         st->listen_fd = -1;
         goto fail;
     }
-    listen(st->listen_fd, SOMAXCONN);
-    fcntl(st->listen_fd, F_SETFL, fcntl(st->listen_fd, F_GETFL) | O_NONBLOCK);
+    int flags = fcntl(st->listen_fd, F_GETFL);
     struct epoll_event listening = {.events = EPOLLIN, .data.fd = st->listen_fd};
-    if (epoll_ctl(workers[0].epoll_fd, EPOLL_CTL_ADD, st->listen_fd, &listening) < 0) {
+    if (listen(st->listen_fd, SOMAXCONN) < 0 || flags < 0 ||
+        fcntl(st->listen_fd, F_SETFL, flags | O_NONBLOCK) < 0 ||
+        epoll_ctl(workers[0].epoll_fd, EPOLL_CTL_ADD, st->listen_fd, &listening) < 0) {
         rc = bvhd_error_set(err, BVHD_E_INTERNAL, 0, 0, "cannot start the stream thread: %s",
                             strerror(errno));
         goto fail;

@@ -232,10 +232,12 @@ static void test_replaced_clip_rebinds_everything(void **state)
     assert_int_equal(f->rec.ended, 1); /* the connection dropped its waiting frame */
 }
 
-/* A stream looks its clip up only when the store has changed since it last
- * found its binding current (store_generation): a change to another clip
- * costs it one lookup, a resubscription looks afresh, and a replacement of
- * its own clip is followed at the next frame. */
+/* A stream skips the lookup of its clip while the store's generation is the
+ * one it last found its binding current at: that must keep every outcome a
+ * lookup per frame had. A change to another clip keeps the binding, a
+ * resubscription looks afresh, a replacement of its own clip is followed at
+ * the next frame and its removal ends the stream. (That the lookups are
+ * skipped is the profile's to show, not this test's.) */
 static size_t frame_joints(fixture *f)
 {
     json_t *frame = last_frame(f);

@@ -1124,6 +1124,71 @@ describe('stream idle timeout: pings keep idle connections honest', () => {
   });
 });
 
+describe('stream: the service loop answers what libwebsockets handles itself', () => {
+  let server;
+  before(async () => {
+    server = await startDaemon();
+  });
+  after(async () => {
+    closeAllClients();
+    await stopAll();
+    removeTempDirs();
+  });
+
+  // The service loop sleeps in epoll_wait and serves libwebsockets after a
+  // socket event; a ping makes libwebsockets ask for a write without telling
+  // bvhd, so its pong waited for the 0.1 s housekeeping.
+  test('a WebSocket ping is answered at once, also between frames of a subscription', async () => {
+    const ws = new WebSocket(`ws://127.0.0.1:${server.wsPort}/stream`, 'bvhd.v1');
+    await new Promise((resolve, reject) => {
+      ws.once('open', resolve);
+      ws.once('error', reject);
+    });
+    const times = [];
+    const pingOnce = () =>
+      new Promise((resolve) => {
+        const sent = process.hrtime.bigint();
+        ws.once('pong', () => resolve(Number(process.hrtime.bigint() - sent) / 1e6));
+        ws.ping();
+      });
+    for (let i = 0; i < 6; i++) {
+      if (i === 3) ws.send(JSON.stringify({ type: 'subscribe', clip: 'walk', fps: 5 }));
+      await sleep(250);
+      times.push(await pingOnce());
+    }
+    ws.close();
+    const sorted = [...times].sort((a, b) => a - b);
+    const median = (sorted[2] + sorted[3]) / 2;
+    assert.ok(median < 40, `pong after ${times.map((t) => t.toFixed(1)).join(', ')} ms`);
+  });
+
+  // A request on the stream port that is not a WebSocket upgrade: libwebsockets
+  // hands it to the protocol as LWS_CALLBACK_HTTP; left open with a byte after
+  // it, libwebsockets reported buffered input on every service call, and the
+  // stream thread spun until the handshake timeout (5 s).
+  test('a plain HTTP request on the stream port is closed at once and costs no CPU', async () => {
+    const net = await import('node:net');
+    const cpu = () => {
+      const fields = readFileSync(`/proc/${server.child.pid}/stat`, 'utf8').split(') ')[1].split(' ');
+      return (Number(fields[11]) + Number(fields[12])) / 100; // utime + stime, clock ticks
+    };
+    const before = cpu();
+    const started = Date.now();
+    const closedAfter = await new Promise((resolve, reject) => {
+      const socket = net.connect(server.wsPort, '127.0.0.1', () =>
+        socket.write('GET / HTTP/1.1\r\nHost: x\r\n\r\nX'));
+      socket.on('data', () => {});
+      socket.on('error', () => {});
+      socket.on('close', () => resolve(Date.now() - started));
+      setTimeout(() => reject(new Error('still open after 3 s')), 3000);
+    });
+    await sleep(Math.max(0, 1500 - (Date.now() - started)));
+    const used = cpu() - before;
+    assert.ok(closedAfter < 1000, `closed after ${closedAfter} ms`);
+    assert.ok(used < 0.5, `the daemon used ${used.toFixed(2)} s of CPU in 1.5 s`);
+  });
+});
+
 describe('stream: hostile timing values', () => {
   let server;
   before(async () => {
