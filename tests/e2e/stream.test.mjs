@@ -1124,14 +1124,14 @@ describe('stream idle timeout: pings keep idle connections honest', () => {
   });
 });
 
-describe('stream: the service loop answers what libwebsockets handles itself', () => {
+describe('stream: hostile timing values', () => {
   let server;
   before(async () => {
     server = await startDaemon();
   });
   after(async () => {
     closeAllClients();
-    await stopAll();
+    await stopAll(); // SIGKILL: a daemon whose stream thread spins does not stop on SIGTERM
     removeTempDirs();
   });
 
@@ -1172,7 +1172,7 @@ describe('stream: the service loop answers what libwebsockets handles itself', (
       const fields = readFileSync(`/proc/${server.child.pid}/stat`, 'utf8').split(') ')[1].split(' ');
       return (Number(fields[11]) + Number(fields[12])) / 100; // utime + stime, clock ticks
     };
-    const before = cpu();
+    const cpuBefore = cpu();
     const started = Date.now();
     const closedAfter = await new Promise((resolve, reject) => {
       const socket = net.connect(server.wsPort, '127.0.0.1', () =>
@@ -1183,21 +1183,9 @@ describe('stream: the service loop answers what libwebsockets handles itself', (
       setTimeout(() => reject(new Error('still open after 3 s')), 3000);
     });
     await sleep(Math.max(0, 1500 - (Date.now() - started)));
-    const used = cpu() - before;
+    const used = cpu() - cpuBefore;
     assert.ok(closedAfter < 1000, `closed after ${closedAfter} ms`);
     assert.ok(used < 0.5, `the daemon used ${used.toFixed(2)} s of CPU in 1.5 s`);
-  });
-});
-
-describe('stream: hostile timing values', () => {
-  let server;
-  before(async () => {
-    server = await startDaemon();
-  });
-  after(async () => {
-    closeAllClients();
-    await stopAll(); // SIGKILL: a daemon whose stream thread spins does not stop on SIGTERM
-    removeTempDirs();
   });
 
   test('a tiny fps is refused or served slowly; it never stalls the stream thread', async () => {
