@@ -10,7 +10,9 @@
 // `after` hooks, so a failure never leaves one behind.
 import { after, before, describe, test } from 'node:test';
 import assert from 'node:assert/strict';
-import { readFileSync, rmSync } from 'node:fs';
+import { execFileSync } from 'node:child_process';
+import { mkdtempSync, readFileSync, rmSync, writeFileSync } from 'node:fs';
+import os from 'node:os';
 import path from 'node:path';
 import { setTimeout as sleep } from 'node:timers/promises';
 import WebSocket from 'ws';
@@ -1120,6 +1122,68 @@ describe('stream idle timeout: pings keep idle connections honest', () => {
     assert.equal(answering.readyState, WebSocket.OPEN, 'the client answering pings was closed');
     assert.ok(pings >= 2, `${pings} pings in 7 s (every min(timeout / 2, 30) = 2 s)`);
     answering.close();
+    await stopCleanly(server);
+  });
+});
+
+describe('stream: without epoll_pwait2 (a kernel before 5.11, an older seccomp profile)', () => {
+  // The service loop sleeps in epoll_pwait2 and falls back to epoll_wait when
+  // it is refused. A preloaded shim refuses it (ENOSYS) and says so once; the
+  // release build runs it (a sanitizer runtime must come first in the
+  // preload order).
+  const releaseBin = process.env.BVHD_RELEASE_BIN || path.join(projectRoot, 'build', 'bvhd');
+  let server;
+  before(async () => {
+    const dir = mkdtempSync(path.join(os.tmpdir(), 'bvhd-no-pwait2-'));
+    tempDirs.push(dir);
+    writeFileSync(path.join(dir, 'no_pwait2.c'), [
+      '#define _GNU_SOURCE',
+      '#include <errno.h>',
+      '#include <signal.h>',
+      '#include <sys/epoll.h>',
+      '#include <unistd.h>',
+      'int epoll_pwait2(int fd, struct epoll_event *ev, int max, const struct timespec *t,',
+      '                 const sigset_t *mask)',
+      '{',
+      '    static int said;',
+      '    (void)fd; (void)ev; (void)max; (void)t; (void)mask;',
+      '    if (!__atomic_exchange_n(&said, 1, __ATOMIC_RELAXED)) {',
+      '        static const char line[] = "no_pwait2: epoll_pwait2 refused\\n";',
+      '        if (write(2, line, sizeof line - 1) < 0) {}',
+      '    }',
+      '    errno = ENOSYS;',
+      '    return -1;',
+      '}',
+      '',
+    ].join('\n'));
+    execFileSync('cc', ['-shared', '-fPIC', '-o', path.join(dir, 'no_pwait2.so'), path.join(dir, 'no_pwait2.c')]);
+    server = await startStreamDaemon({ prefix: 'bvhd-stream-', tempDirs, bin: releaseBin,
+      env: { LD_PRELOAD: path.join(dir, 'no_pwait2.so') } });
+  });
+  after(async () => {
+    closeAllClients();
+    await stopAll();
+    removeTempDirs();
+  });
+
+  test('the loop falls back to epoll_wait: frames keep their schedule, an idle daemon sleeps', async () => {
+    await server.waitForLog(/no_pwait2: epoll_pwait2 refused/);
+    const cpu = () => {
+      const fields = readFileSync(`/proc/${server.child.pid}/stat`, 'utf8').split(') ')[1].split(' ');
+      return (Number(fields[11]) + Number(fields[12])) / 100; // utime + stime, clock ticks
+    };
+    const idleFrom = cpu();
+    await sleep(1000);
+    const idle = cpu() - idleFrom;
+    assert.ok(idle < 0.2, `an idle daemon used ${idle.toFixed(2)} s of CPU in 1 s`);
+    const client = await StreamClient.open(server.wsPort);
+    const reply = await client.subscribe({ clip: 'walk' });
+    await sleep(2300);
+    client.close();
+    const frames = framesIn(client.messages.filter(isFrame), reply.at, 2000);
+    assert.ok(Math.abs(frames.length - 60) <= 3, `${frames.length} frames in 2 s, want 60 ± 3`);
+    const onTime = frames.filter((f) => Math.abs((f.at - reply.at) / 1000 - f.t) < FRAME_S).length;
+    assert.ok(onTime >= frames.length * 0.9, `${onTime} of ${frames.length} frames within one frame time of schedule`);
     await stopCleanly(server);
   });
 });

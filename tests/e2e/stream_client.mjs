@@ -40,7 +40,7 @@ export function closeAllClients() {
 // (30 fps, 120 frames) plus `extraClips` ({id: text}), with `config` over
 // {access_log: false} and `env`. Returns the startServer() handle plus
 // wsPort.
-export async function startStreamDaemon({ prefix, tempDirs, config = {}, env = {}, extraClips = {} }) {
+export async function startStreamDaemon({ prefix, tempDirs, config = {}, env = {}, extraClips = {}, bin }) {
   const dir = tempDir(prefix);
   tempDirs.push(dir);
   const clipsDir = path.join(dir, 'clips');
@@ -54,6 +54,7 @@ export async function startStreamDaemon({ prefix, tempDirs, config = {}, env = {
       '--web', path.join(projectRoot, 'web')],
     env,
     cwd: dir,
+    bin,
   });
   const m = server.log().match(/bvhd: streaming on ws:\/\/127\.0\.0\.1:(\d+)\/stream/);
   assert.ok(m, `no "streaming on" line in:\n${server.log()}`);
