@@ -98,8 +98,6 @@ typedef struct worker {
     bool running;
     grid_cache *grids;             /* this thread's connections' shared frames */
     schedule due;                  /* the connections' next frames */
-    double tick_due;               /* monotonic s: the batch for the first is run */
-    bool tick_armed;
     schedule_item **batch;         /* the connections of the batch being run */
     size_t batch_capacity;
     int epoll_fd;                  /* the loop sleeps on it: its sockets, wake_fd, [0] listen */
@@ -241,15 +239,6 @@ static void io_send_frame(void *cls, grid_frame *frame)
 
 /* ---- the schedule: one timer for the connection due first -------------- */
 
-/* Arm the thread's timer for its connection due first (service() runs it). */
-static void arm(worker *st)
-{
-    schedule_item *first = schedule_first(&st->due);
-    st->tick_armed = first != NULL;
-    if (first)
-        st->tick_due = first->due;
-}
-
 /* Ask for what a frame reads of connection c: its hot part (the order of
  * connection and session: everything before the session's clip id), and
  * the lines of its struct lws that lws_partial_buffered and lws_write read,
@@ -274,7 +263,8 @@ static void prefetch_wsi(const struct lws *wsi)
         __builtin_prefetch((const char *)wsi + lines[k]);
 }
 
-/* Run every connection due within BATCH_EARLY_S, then arm for the next.
+/* Run every connection due within BATCH_EARLY_S (service() runs it when the
+ * schedule's first is due).
  * They are taken out of the schedule at once (schedule_take), so that the
  * ones after the one being run can be fetched ahead of it; each puts
  * itself back (io_schedule) for its next frame. One due again at once (a
@@ -309,7 +299,6 @@ static void run_batch(worker *st, double now)
         session_on_timer(&c->protocol, now, realtime);
     }
     st->in_batch = false;
-    arm(st);
 }
 
 static void io_schedule(void *cls, double delay_s)
@@ -324,8 +313,6 @@ static void io_schedule(void *cls, double delay_s)
     if (!schedule_put(&st->due, &c->due, due)) {
         c->not_reading = true; /* out of memory: close it */
         want_writable(c);
-    } else if (!st->in_batch) {
-        arm(st);
     }
 }
 
@@ -550,10 +537,6 @@ static bool hand_off(worker *to, int fd, admission_ticket *ticket)
     return queued;
 }
 
-/* On the first thread, the listening socket readable: accept what waits,
- * ask admission.c about each (a refused one has had its 503) and give it to
- * the least loaded thread. Out of descriptors, stop watching the socket for
- * a moment (it would stay readable and spin the loop). */
 static bool accept_error_is_transient(int error)
 {
     /* accept(2): errors of the connection taken, or already pending on it */
@@ -567,6 +550,10 @@ static bool accept_error_is_transient(int error)
     }
 }
 
+/* On the first thread, the listening socket readable: accept what waits,
+ * ask admission.c about each (a refused one has had its 503) and give it to
+ * the least loaded thread. Out of descriptors, stop watching the socket for
+ * a moment (it would stay readable and spin the loop). */
 static void accept_ready(worker *w)
 {
     stream *st = w->owner;
@@ -714,16 +701,18 @@ static void *service(void *arg)
     double housekeeping = 0; /* when libwebsockets is served next with no socket event */
     while (!atomic_load(&st->stopping)) {
         double now = monotonic_s();
-        if (w->tick_armed && w->tick_due <= now) {
+        schedule_item *first = schedule_first(&w->due);
+        if (first && first->due <= now) {
             run_batch(w, now);
             now = monotonic_s();
+            first = schedule_first(&w->due);
         }
         if (w->listen_paused && now >= w->listen_retry)
             resume_listen(w);
         bool serve = w->busy || lws_service_adjust_timeout(w->context, 1, 0) == 0;
         double until = housekeeping;
-        if (w->tick_armed && w->tick_due < until)
-            until = w->tick_due;
+        if (first && first->due < until)
+            until = first->due;
         if (w->listen_paused && w->listen_retry < until)
             until = w->listen_retry;
         double wait = serve || until <= now ? 0 : until - now;
