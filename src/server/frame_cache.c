@@ -39,6 +39,8 @@
 #include <sys/mman.h>
 #include <unistd.h>
 
+#include "server/dlist.h"
+
 /* Under AddressSanitizer blocks are malloc'd, so it sees every use after a
  * block's end as one. */
 #if defined(__SANITIZE_ADDRESS__)
@@ -68,8 +70,8 @@ typedef struct frame_block {
     size_t capacity;         /* bytes of data */
     size_t used;             /* bump offset into data */
     size_t live;             /* bytes of entries the cache still holds */
-    struct frame_block *prev, *next;               /* every block of the cache */
-    struct frame_block *sparse_prev, *sparse_next; /* the blocks to empty */
+    dlist_link all;          /* every block of the cache */
+    dlist_link sparse_link;  /* the blocks to empty */
     alignas(max_align_t) unsigned char data[];
 } frame_block;
 
@@ -129,7 +131,7 @@ typedef struct node {
     size_t hash;
     frame_text *text;                /* in one of the cache's blocks */
     struct node *chain;              /* next in the bucket */
-    struct node *newer, *older;      /* the LRU list */
+    dlist_link lru;                  /* the LRU list: prev newer, next older */
 } node;
 
 struct frame_cache {
@@ -137,13 +139,13 @@ struct frame_cache {
     pthread_mutex_t lock;
     node **buckets;
     size_t bucket_count;             /* a power of two, or 0 */
-    node *newest, *oldest;
+    dlist lru;                       /* first the most recently used */
     frame_cache_stats stats;
     size_t block_bytes;              /* of a new shared block (0: none, every text its own) */
     size_t page;
     frame_block *open;               /* the shared block new texts go to, or NULL */
-    frame_block *blocks;             /* every block the cache holds */
-    frame_block *sparse;             /* closed blocks under half live, to empty */
+    dlist blocks;                    /* every block the cache holds */
+    dlist sparse;                    /* closed blocks under half live, to empty */
 };
 
 /* An entry of a block: the node holding it (NULL once it left the cache),
@@ -216,12 +218,8 @@ static frame_block *block_new(frame_cache *cache, size_t bytes, bool own)
     block->bytes = footprint;
     block->capacity = footprint - sizeof(frame_block);
     block->used = block->live = 0;
-    block->prev = NULL;
-    block->next = cache->blocks;
-    if (cache->blocks)
-        cache->blocks->prev = block;
-    cache->blocks = block;
-    block->sparse_prev = block->sparse_next = NULL;
+    dlist_push_front(&cache->blocks, &block->all);
+    block->sparse_link = (dlist_link){NULL, NULL};
     cache->stats.bytes += footprint;
     cache->stats.blocks++;
     return block;
@@ -231,13 +229,7 @@ static void sparse_unlink(frame_cache *cache, frame_block *block)
 {
     if (!block->sparse)
         return;
-    if (block->sparse_prev)
-        block->sparse_prev->sparse_next = block->sparse_next;
-    else
-        cache->sparse = block->sparse_next;
-    if (block->sparse_next)
-        block->sparse_next->sparse_prev = block->sparse_prev;
-    block->sparse_prev = block->sparse_next = NULL;
+    dlist_unlink(&cache->sparse, &block->sparse_link);
     block->sparse = false;
 }
 
@@ -246,11 +238,7 @@ static void sparse_push(frame_cache *cache, frame_block *block)
     if (block->sparse)
         return;
     block->sparse = true;
-    block->sparse_prev = NULL;
-    block->sparse_next = cache->sparse;
-    if (cache->sparse)
-        cache->sparse->sparse_prev = block;
-    cache->sparse = block;
+    dlist_push_front(&cache->sparse, &block->sparse_link);
 }
 
 /* Give the system back the pages of a mapped block that no referenced text
@@ -280,12 +268,7 @@ static void give_back_pages(const frame_cache *cache, frame_block *block)
  * or once the last text of it referenced is released. */
 static void block_drop(frame_cache *cache, frame_block *block)
 {
-    if (block->prev)
-        block->prev->next = block->next;
-    else
-        cache->blocks = block->next;
-    if (block->next)
-        block->next->prev = block->prev;
+    dlist_unlink(&cache->blocks, &block->all);
     sparse_unlink(cache, block);
     if (cache->open == block)
         cache->open = NULL;
@@ -359,8 +342,9 @@ static void block_settle(frame_cache *cache, frame_block *block)
 /* Empty the listed sparse blocks that the open block has room for. */
 static void evacuate_sparse(frame_cache *cache)
 {
-    for (frame_block *block = cache->sparse, *next; block && cache->open; block = next) {
-        next = block->sparse_next;
+    for (frame_block *block = DLIST_ENTRY(cache->sparse.first, frame_block, sparse_link), *next;
+         block && cache->open; block = next) {
+        next = DLIST_ENTRY(block->sparse_link.next, frame_block, sparse_link);
         if (block->live <= room(cache->open))
             evacuate(cache, block);
     }
@@ -398,12 +382,12 @@ void frame_cache_release(frame_cache *cache)
     if (cache == NULL ||
         atomic_fetch_sub_explicit(&cache->references, 1, memory_order_acq_rel) != 1)
         return;
-    for (node *n = cache->newest, *next; n; n = next) {
-        next = n->older;
+    for (node *n = DLIST_ENTRY(cache->lru.first, node, lru), *next; n; n = next) {
+        next = DLIST_ENTRY(n->lru.next, node, lru);
         free(n);
     }
-    while (cache->blocks)
-        block_drop(cache, cache->blocks);
+    while (cache->blocks.first)
+        block_drop(cache, DLIST_ENTRY(cache->blocks.first, frame_block, all));
     free(cache->buckets);
     pthread_mutex_destroy(&cache->lock);
     free(cache);
@@ -419,37 +403,13 @@ static node **slot_of(frame_cache *cache, const void *owner, unsigned long gener
     return at;
 }
 
-static void lru_unlink(frame_cache *cache, node *n)
-{
-    if (n->newer)
-        n->newer->older = n->older;
-    else
-        cache->newest = n->older;
-    if (n->older)
-        n->older->newer = n->newer;
-    else
-        cache->oldest = n->newer;
-    n->newer = n->older = NULL;
-}
-
-static void lru_push_newest(frame_cache *cache, node *n)
-{
-    n->older = cache->newest;
-    n->newer = NULL;
-    if (cache->newest)
-        cache->newest->newer = n;
-    else
-        cache->oldest = n;
-    cache->newest = n;
-}
-
 /* Take n out of the table, the list and its block, and free it (under the
  * lock). */
 static void remove_node(frame_cache *cache, node *n)
 {
     node **at = slot_of(cache, n->owner, n->generation, n->frame, n->hash);
     *at = n->chain;
-    lru_unlink(cache, n);
+    dlist_unlink(&cache->lru, &n->lru);
     cache->stats.bytes -= sizeof(node);
     cache->stats.texts--;
     frame_block *block = n->text->block;
@@ -464,13 +424,13 @@ static void remove_node(frame_cache *cache, node *n)
  * block; false when there is nothing to let go of. */
 static bool evict_one(frame_cache *cache)
 {
-    if (cache->oldest) {
-        remove_node(cache, cache->oldest);
+    if (cache->lru.last) {
+        remove_node(cache, DLIST_ENTRY(cache->lru.last, node, lru));
         cache->stats.evictions++;
         return true;
     }
-    if (cache->blocks) {
-        block_drop(cache, cache->blocks);
+    if (cache->blocks.first) {
+        block_drop(cache, DLIST_ENTRY(cache->blocks.first, frame_block, all));
         return true;
     }
     return false;
@@ -520,8 +480,8 @@ frame_text *frame_cache_get(frame_cache *cache, const void *owner, unsigned long
     pthread_mutex_lock(&cache->lock);
     node *n = cache->bucket_count ? *slot_of(cache, owner, generation, frame, hash) : NULL;
     if (n) {
-        lru_unlink(cache, n);
-        lru_push_newest(cache, n);
+        dlist_unlink(&cache->lru, &n->lru);
+        dlist_push_front(&cache->lru, &n->lru);
         text = n->text;
         frame_text_retain(text);
         cache->stats.hits++;
@@ -586,7 +546,7 @@ frame_text *frame_cache_put(frame_cache *cache, const void *owner, unsigned long
             node **at = &cache->buckets[hash & (cache->bucket_count - 1)];
             fresh->chain = *at;
             *at = fresh;
-            lru_push_newest(cache, fresh);
+            dlist_push_front(&cache->lru, &fresh->lru);
             cache->stats.bytes += sizeof(node);
             cache->stats.texts++;
             fresh = NULL;
@@ -605,8 +565,8 @@ frame_text *frame_cache_put(frame_cache *cache, const void *owner, unsigned long
 void frame_cache_drop_owner(frame_cache *cache, const void *owner)
 {
     pthread_mutex_lock(&cache->lock);
-    for (node *n = cache->newest, *next; n; n = next) {
-        next = n->older;
+    for (node *n = DLIST_ENTRY(cache->lru.first, node, lru), *next; n; n = next) {
+        next = DLIST_ENTRY(n->lru.next, node, lru);
         if (n->owner == owner)
             remove_node(cache, n);
     }

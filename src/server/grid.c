@@ -31,7 +31,7 @@ struct grid_cache {
     size_t max_bytes;
     int json_precision;
     grid *grids;
-    grid_frame *newest, *oldest; /* every cached frame, most recently used first */
+    dlist lru;                   /* every cached frame, most recently used first */
     grid_stats stats;
 };
 
@@ -68,39 +68,11 @@ static size_t frame_bytes(const grid_frame *f)
     return sizeof *f + GRID_HEADROOM + f->capacity;
 }
 
-/* ======================================================================
- * the LRU list
- * ====================================================================== */
-
-static void lru_unlink(grid_cache *c, grid_frame *f)
-{
-    if (f->newer)
-        f->newer->older = f->older;
-    else
-        c->newest = f->older;
-    if (f->older)
-        f->older->newer = f->newer;
-    else
-        c->oldest = f->newer;
-    f->newer = f->older = NULL;
-}
-
-static void lru_push(grid_cache *c, grid_frame *f)
-{
-    f->older = c->newest;
-    f->newer = NULL;
-    if (c->newest)
-        c->newest->newer = f;
-    c->newest = f;
-    if (c->oldest == NULL)
-        c->oldest = f;
-}
-
 /* Take a cached frame out of its grid and the list; the cache's reference
  * goes (a connection's keeps it alive until written). */
 static void uncache(grid_cache *c, grid_frame *f)
 {
-    lru_unlink(c, f);
+    dlist_unlink(&c->lru, &f->lru);
     f->owner->slots[f->slot] = NULL;
     f->owner = NULL;
     f->slot = -1;
@@ -112,8 +84,10 @@ static void uncache(grid_cache *c, grid_frame *f)
  * `keep` (the frame just made). */
 static void enforce_bound(grid_cache *c, const grid_frame *keep)
 {
-    while (c->stats.bytes > c->max_bytes && c->oldest && c->oldest != keep) {
-        uncache(c, c->oldest);
+    grid_frame *oldest;
+    while (c->stats.bytes > c->max_bytes &&
+           (oldest = DLIST_ENTRY(c->lru.last, grid_frame, lru)) != NULL && oldest != keep) {
+        uncache(c, oldest);
         c->stats.evictions++;
     }
 }
@@ -235,8 +209,8 @@ grid_frame *grid_frame_at(grid *g, const player_frame *f)
     grid_frame *cached = g->slots[f->grid];
     if (cached) {
         c->stats.hits++;
-        lru_unlink(c, cached);
-        lru_push(c, cached);
+        dlist_unlink(&c->lru, &cached->lru);
+        dlist_push_front(&c->lru, &cached->lru);
         return cached;
     }
     c->stats.misses++;
@@ -246,7 +220,7 @@ grid_frame *grid_frame_at(grid *g, const player_frame *f)
     made->owner = g;
     made->slot = f->grid;
     g->slots[f->grid] = made;
-    lru_push(c, made);
+    dlist_push_front(&c->lru, &made->lru);
     c->stats.bytes += frame_bytes(made);
     enforce_bound(c, made);
     return made;

@@ -29,6 +29,7 @@
 #include <stddef.h>
 
 #include "core/player.h"
+#include "server/dlist.h"
 #include "server/store.h"
 
 enum { GRID_HEADROOM = 16 };
@@ -43,7 +44,7 @@ typedef struct grid_frame {
     /* the cache's bookkeeping while cached */
     struct grid *owner;
     long long slot;
-    struct grid_frame *newer, *older;
+    dlist_link lru;              /* the cache's LRU list: prev newer, next older */
     unsigned char storage[];
 } grid_frame;
 
