@@ -216,6 +216,11 @@ void ik_ccd_use_portable(ik_chain *chain, bool portable)
     chain->portable_short = portable;
 }
 
+void ik_ccd_use_avx2(ik_chain *chain, bool avx2)
+{
+    chain->avx2_short = avx2;
+}
+
 void ik_ccd_sweep(ik_chain *chain, const double target[3])
 {
     if (chain->reference_sweep) {
@@ -879,6 +884,29 @@ static void solve_short_fma(ik_chain *chain, const double target[3], int max_ite
 {
     SHORT_BY_LENGTH();
 }
+
+/* The FMA solve again, for CPUs that also have AVX-512 (F and VL): the
+ * same scalar and two-lane instructions, but in their EVEX encodings, which
+ * reach 32 vector registers instead of 16. The sweep of a 4-pivot chain
+ * keeps more values live than 16 registers hold, and the AVX2 build spills
+ * them: about a third of its loop's instructions are moves to and from the
+ * stack (callgrind), and each spill on the dependent chain adds a store
+ * and a load to it. No 512-bit instruction is used (no frequency licence
+ * to pay on the CPUs that have one). Measured per solve against the AVX2
+ * build in the same command (bench/bench_peers ccd, alternated): 0.94 ..
+ * 0.95x. Same arithmetic as solve_short_fma, to the compiler's choices of
+ * contraction (the tests of test_ik_ccd.c hold for all three builds). */
+__attribute__((target("avx2,fma,avx512f,avx512vl")))
+static void solve_short_evex(ik_chain *chain, const double target[3], int max_iterations,
+                             double tolerance, ik_result *result)
+{
+    SHORT_BY_LENGTH();
+}
+
+static bool short_evex_available(void)
+{
+    return __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512vl");
+}
 #endif
 
 void ik_solve_ccd(ik_chain *chain, const ik_options *options, const double target[3],
@@ -892,7 +920,10 @@ void ik_solve_ccd(ik_chain *chain, const ik_options *options, const double targe
     if (!limited && !chain->reference_sweep && chain->pivot_count <= SHORT_PIVOTS) {
 #ifdef SHORT_FMA
         if (!chain->portable_short && fk_block_avx2_available()) {
-            solve_short_fma(chain, target, max_iterations, tolerance, result);
+            if (!chain->avx2_short && short_evex_available())
+                solve_short_evex(chain, target, max_iterations, tolerance, result);
+            else
+                solve_short_fma(chain, target, max_iterations, tolerance, result);
             return;
         }
 #endif

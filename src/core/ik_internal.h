@@ -113,6 +113,7 @@ struct ik_chain {
     double *sweep_turns;         /* p × 4: D_i, the world turns at pivot i this sweep */
     bool reference_sweep;        /* tests: the eager sweep (ik_ccd_use_reference) */
     bool portable_short;         /* tests: the short solve without FMA (ik_ccd_use_portable) */
+    bool avx2_short;             /* tests: its FMA build without AVX-512 (ik_ccd_use_avx2) */
 };
 
 /* Start a sweep of deferred turns (every D_i = I), and end it: each body
@@ -129,6 +130,9 @@ void ik_ccd_use_reference(ik_chain *chain, bool reference);
 /* Tests: the short solve's portable build even where the CPU has FMA (so
  * both builds are tested on one machine). */
 void ik_ccd_use_portable(ik_chain *chain, bool portable);
+/* Tests: the short solve's AVX2 build even where the CPU has AVX-512 (so
+ * the AVX2 and the EVEX builds are both tested on such a machine). */
+void ik_ccd_use_avx2(ik_chain *chain, bool avx2);
 
 /* Turn bodies i .. p-1 by the world rotation dq about Z_i: W_m = dq·W_m and
  * Z_m = Z_i + dq (Z_m - Z_i) for m > i. In a sweep (chain->sweeping), only

@@ -64,10 +64,18 @@ static double rotation_angle_deg(const double a[4], const double b[4])
     return 2.0 * atan2(vec3_length(d), fabs(d[3])) * BVHD_RAD_TO_DEG;
 }
 
-/* The comparisons' short solves in the portable build
- * (ik_ccd_use_portable), not the one chosen for the CPU; main runs every
- * test both ways. */
-static bool portable_build;
+/* The build of the short solve the comparisons take: the one chosen for
+ * the CPU (its EVEX build where it has AVX-512), the AVX2 build
+ * (ik_ccd_use_avx2) or the portable one (ik_ccd_use_portable); main runs
+ * every test each way. */
+typedef enum { BUILD_CHOSEN, BUILD_AVX2, BUILD_PORTABLE } short_build;
+static short_build build;
+
+static void use_build(ik_chain *chain)
+{
+    ik_ccd_use_portable(chain, build == BUILD_PORTABLE);
+    ik_ccd_use_avx2(chain, build == BUILD_AVX2);
+}
 
 static int compare_clip(const bvh_clip *clip, const char *name, void *context)
 {
@@ -98,7 +106,7 @@ static int compare_clip(const bvh_clip *clip, const char *name, void *context)
             continue;
         assert_int_equal(ik_chain_new(clip, start, end, &chain[1], NULL), 0);
         ik_ccd_use_reference(chain[1], true);
-        ik_ccd_use_portable(chain[0], portable_build);
+        use_build(chain[0]);
         for (int t = 0; t < TARGETS_PER_CHAIN; t++) {
             int frame = (int)(support_random_unit(&seed) * clip->frame_count);
             assert_int_equal(bvh_clip_frame_pose(clip, frame, in_r, in_t), 0);
@@ -273,7 +281,7 @@ static void test_short_chain_handovers_match_eager_sweep(void **state)
     for (int s = 0; s < 2; s++)
         assert_int_equal(ik_chain_new(clip, 0, JOINTS - 1, &chain[s], NULL), 0);
     ik_ccd_use_reference(chain[1], true);
-    ik_ccd_use_portable(chain[0], portable_build);
+    use_build(chain[0]);
     double in_r[4 * JOINTS], in_t[3 * JOINTS], out_r[2][4 * JOINTS], out_t[2][3 * JOINTS];
     double pos[2][3 * JOINTS], ori[4 * JOINTS];
     assert_int_equal(bvh_clip_frame_pose(clip, 0, in_r, in_t), 0);
@@ -359,7 +367,7 @@ static void test_short_chain_every_length_and_budget(void **state)
             assert_int_equal(ik_chain_new(clip, 0, joints - 1, &chain[s], NULL), 0);
         assert_int_equal(ik_chain_pivot_count(chain[0]), p);
         ik_ccd_use_reference(chain[1], true);
-        ik_ccd_use_portable(chain[0], portable_build);
+        use_build(chain[0]);
         double *block = malloc((size_t)joints * (4 + 3 + 2 * (4 + 3) + 2 * 3 + 4) * sizeof(double));
         assert_non_null(block);
         double *in_r = block, *in_t = in_r + 4 * joints;
@@ -571,9 +579,12 @@ int main(void)
         cmocka_unit_test(test_limited_memo_is_exact),
     };
     /* the short solve as the CPU gets it (its FMA build where the CPU has
-     * FMA), then its portable build */
+     * FMA, the EVEX one where it has AVX-512 too), its AVX2 build, then its
+     * portable build */
     int failed = cmocka_run_group_tests_name("short solve as chosen for this CPU", tests, NULL, NULL);
-    portable_build = true;
+    build = BUILD_AVX2;
+    failed += cmocka_run_group_tests_name("short solve, AVX2 build", tests, NULL, NULL);
+    build = BUILD_PORTABLE;
     failed += cmocka_run_group_tests_name("short solve, portable build", tests, NULL, NULL);
     return failed;
 }
