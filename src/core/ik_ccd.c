@@ -684,6 +684,9 @@ SHORT_INLINE void solve_short_p(ik_chain *chain, const double target[3], int max
         return;
     }
     const double inverse_reach = 1.0 / reach;
+    const double last_length = chain->link_lengths[p - 1];
+    const double last_squared = last_length * last_length, last_inverse = 1.0 / last_squared;
+    const bool last_short = !(last_length >= 1e-12);
     while (iteration < max_iterations) {
         /* the target's direction from each pivot (they hold still), u_i =
          * b_i / |b_i|, b_i = target - Z_i, with the division beside the
@@ -692,11 +695,10 @@ SHORT_INLINE void solve_short_p(ik_chain *chain, const double target[3], int max
         double at[3] = {0.0, 0.0, 0.0}; /* Z_i - Z_0 */
         double twice_along[SHORT_PIVOTS]; /* 2 c_{i-1}·u_i */
         double b[SHORT_PIVOTS][3];
-        double q[SHORT_PIVOTS];          /* |b_i|², and r_{p-1}² in q[0] */
+        double q[SHORT_PIVOTS];          /* |b_i|² */
         double root_q[SHORT_PIVOTS], inverse_q[SHORT_PIVOTS];
         bool degenerate = false;
         vec3_scale(u[0], tw, inverse_reach);
-        q[0] = vec3_dot(c[p - 1], c[p - 1]);
         SHORT_UNROLL
         for (int i = 1; i < p; i++) {
             vec3_add(at, at, c[i - 1]);
@@ -706,7 +708,7 @@ SHORT_INLINE void solve_short_p(ik_chain *chain, const double target[3], int max
         }
         /* the roots and reciprocals two at a time (independent of each other) */
         SHORT_UNROLL
-        for (int i = 0; i < p; i += 2) {
+        for (int i = 1; i < p; i += 2) {
             double root[2], inverse[2];
             short_roots2(root, inverse, q[i], q[i + 1 < p ? i + 1 : i]);
             root_q[i] = root[0];
@@ -716,36 +718,42 @@ SHORT_INLINE void solve_short_p(ik_chain *chain, const double target[3], int max
                 inverse_q[i + 1] = inverse[1];
             }
         }
+        /* r_{p-1} (2 c_{p-2}·u_{p-1}) = |b_{p-1}| · lead: lead is ready
+         * before the root, which the recurrence then needs one fused step
+         * after (it starts every sweep's chain of roots) */
+        double lead = 0.0;
         SHORT_UNROLL
         for (int i = 1; i < p; i++) {
-            /* 2 (c·b) / |b|² is ready before |b|: one product after the root */
             double inverse_b = root_q[i] * inverse_q[i];
-            twice_along[i] = 2.0 * vec3_dot(c[i - 1], b[i]) * inverse_b;
+            double twice_cb = 2.0 * vec3_dot(c[i - 1], b[i]);
+            twice_along[i] = twice_cb * inverse_b;
+            if (i == p - 1)
+                lead = (last_length * twice_cb) * inverse_q[i];
             vec3_scale(u[i], b[i], inverse_b);
         }
-        /* the distances, end to base, from the links' own lengths (which
-         * rounding moves off L_m): the turns below are rotations only when
-         * r_i is |a_i|. r_i² enters the next step as the x it is the root
-         * of, and 2 c·u_i is ready before r_i, so from one square root to
-         * the next there are one product and one sum. A negative x
-         * (rounding, r_i ~ 0) gives a NaN r_i, which the zero-distance
-         * test catches with the zero. */
-        squared[p - 1] = q[0];
-        r[p - 1] = root_q[0];
-        inverse_x[p - 1] = inverse_q[0];
-        degenerate |= !(r[p - 1] >= 1e-12);
+        /* the distances, end to base: r_{p-1} is the last link's length
+         * (that link is laid along u_{p-1} by the last pivot's turn, whatever
+         * its direction was), then r_i from r_{i+1}: r_i² enters the next
+         * step as the x it is the root of, and 2 c·u_i is ready before
+         * r_i, so from one square root to the next there is one fused
+         * step. A negative x (rounding, r_i ~ 0) gives a NaN r_i, which
+         * the zero-distance test catches with the zero. */
+        squared[p - 1] = last_squared;
+        r[p - 1] = last_length;
+        degenerate |= last_short;
         SHORT_UNROLL
         for (int i = p - 2; i >= 0; i--) {
-            double x = (vec3_dot(c[i], c[i]) + squared[i + 1]) + r[i + 1] * twice_along[i + 1];
+            double x = (vec3_dot(c[i], c[i]) + squared[i + 1]) +
+                       (i == p - 2 ? root_q[p - 1] * lead : r[i + 1] * twice_along[i + 1]);
             squared[i] = x;
             r[i] = short_root(x);
             degenerate |= !(r[i] >= 1e-12);
         }
-        inverse_x[0] = 1.0 / squared[0];
         /* the end's offset a_i from each pivot at its turn (the links are
          * turned only by turns at or before their own pivot, which come
-         * after it) and r_i (1 + cos θ_i), θ_i the turn's angle */
-        double a[SHORT_PIVOTS][3], cosine_r[SHORT_PIVOTS];
+         * after it), s_i = a_i·u_i (ready before r_i) and r_i (1 + cos θ_i)
+         * = r_i + s_i, θ_i the turn's angle */
+        double a[SHORT_PIVOTS][3], along_u[SHORT_PIVOTS], cosine_r[SHORT_PIVOTS];
         vec3_copy(a[p - 1], c[p - 1]);
         SHORT_UNROLL
         for (int i = 0; i < p - 1; i++) {
@@ -755,18 +763,24 @@ SHORT_INLINE void solve_short_p(ik_chain *chain, const double target[3], int max
         }
         SHORT_UNROLL
         for (int i = 0; i < p; i++) {
-            cosine_r[i] = r[i] + vec3_dot(a[i], u[i]);
+            along_u[i] = vec3_dot(a[i], u[i]);
+            cosine_r[i] = r[i] + along_u[i];
             /* within 0.01° of a half turn the half vector has no direction */
             degenerate |= !(cosine_r[i] >= 0.5e-8 * r[i]);
         }
-        /* 1 / r_i² and 1 / (r_i · r_i (1 + cos θ_i)) of the middle pivots, a pair
-         * at a time (the last pivot's and the base's are above) */
+        /* 1 / r_i², and for the middle pivots 1 / (r_i · r_i (1 + cos θ_i))
+         * from its denominator r_i² + r_i s_i, one fused step after r_i:
+         * 1 / r_{i-1}² and the middle pivot i's are ready together, so they
+         * go in one division; 1 / r_{p-2}² alone, 1 / r_{p-1}² is fixed */
         double across_scale[SHORT_PIVOTS];
+        inverse_x[p - 1] = last_inverse;
+        if (p >= 2)
+            inverse_x[p - 2] = 1.0 / squared[p - 2];
         SHORT_UNROLL
-        for (int i = 1; i < p - 1; i++) {
+        for (int i = p - 2; i >= 1; i--) {
             double inverse[2];
-            short_inverse2(inverse, squared[i], r[i] * cosine_r[i]);
-            inverse_x[i] = inverse[0];
+            short_inverse2(inverse, squared[i - 1], squared[i] + r[i] * along_u[i]);
+            inverse_x[i - 1] = inverse[0];
             across_scale[i] = inverse[1];
         }
         /* the turns' quaternions, for the rotations only; |D_i|² =
@@ -781,7 +795,8 @@ SHORT_INLINE void solve_short_p(ik_chain *chain, const double target[3], int max
             d[i][3] = cosine_r[i] * half;
         }
         /* the links turned by the turns at pivots p-2 .. 1, each by two
-         * reflections: v + (2 a·v / r) u - (h·v) h / (r (r + a·u)) */
+         * reflections: v + (2 a·v / r) u - (h·v) h / (r (r + a·u)), with
+         * h·v = a·v + r (u·v) and (h·v) h formed before the scale is */
         SHORT_UNROLL
         for (int i = p - 2; i >= 1; i--) {
             double z = across_scale[i], twice = 2.0 * r[i] * inverse_x[i], h[3];
@@ -791,10 +806,13 @@ SHORT_INLINE void solve_short_p(ik_chain *chain, const double target[3], int max
             SHORT_UNROLL
             for (int m = i; m < p - 1; m++) {
                 double *v = c[m];
-                double toward = twice * vec3_dot(a[i], v), across = z * vec3_dot(h, v);
-                v[0] += toward * u[i][0] - across * h[0];
-                v[1] += toward * u[i][1] - across * h[1];
-                v[2] += toward * u[i][2] - across * h[2];
+                double toward_a = vec3_dot(a[i], v);
+                double across_h = toward_a + r[i] * vec3_dot(u[i], v);
+                double toward = twice * toward_a, hh[3];
+                vec3_scale(hh, h, across_h);
+                v[0] = (v[0] + toward * u[i][0]) - z * hh[0];
+                v[1] = (v[1] + toward * u[i][1]) - z * hh[1];
+                v[2] = (v[2] + toward * u[i][2]) - z * hh[2];
             }
         }
         /* the last link from the end; the target turned back */
@@ -803,7 +821,7 @@ SHORT_INLINE void solve_short_p(ik_chain *chain, const double target[3], int max
         for (int m = 0; m < p - 1; m++)
             vec3_add(at_last, at_last, c[m]);
         vec3_sub(c[p - 1], a[0], at_last);
-        vec3_scale(tw, a[0], reach * (r[0] * inverse_x[0]));
+        vec3_scale(tw, a[0], r[0] * (reach * inverse_x[0]));
         if (degenerate) {
             /* an end or the target on a pivot (no direction to turn to), or
              * a near half turn: the general sweep from here, from the
