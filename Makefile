@@ -84,9 +84,11 @@ tsan_objs = $(patsubst %.c,$(BUILD)/tsan/%.o,$(1))
 # -fexpensive-optimizations to form them, so that the unit tests test
 # fused arithmetic. The rest of the file is built for the baseline target,
 # which has no FMA to contract into (clang: ik_ccd.c has no FMA instance).
+# -fno-math-errno: sqrt() is one instruction, with no errno branch (nothing
+# in the file reads errno).
 CC_IS_GCC := $(shell $(CC) -v 2>&1 | grep -q '^gcc version' && echo yes)
 $(call rel_objs,src/core/ik_ccd.c) $(call san_objs,src/core/ik_ccd.c) $(call tsan_objs,src/core/ik_ccd.c): \
-    FILE_CFLAGS := $(if $(CC_IS_GCC),-ffp-contract=fast -fexpensive-optimizations)
+    FILE_CFLAGS := $(if $(CC_IS_GCC),-ffp-contract=fast -fexpensive-optimizations) -fno-math-errno
 $(BUILD)/tsan/%.o: %.c | deps
 	@mkdir -p $(dir $@)
 	@$(if $(Q),echo "  CC tsan $<")
