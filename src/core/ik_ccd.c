@@ -429,9 +429,13 @@ static void solve_unlimited(ik_chain *chain, const double target_in[3], int max_
  * the deferred sweep had two per turn and a chain of quaternion products
  * before the next sweep could start. The square roots and divisions that
  * do not wait for each other go two to a vector instruction (SQRTPD,
- * DIVPD): the |b_i| with r_{p-1}, and 1 / r_i² with 1 / (r_i · r_i (1 +
- * cos θ_i)) for the middle pivots, 10 divider operations a sweep for p = 4
- * where there were 16. The
+ * DIVPD): the |b_i| two at a time, and 1 / r_{i-1}² with the middle pivot
+ * i's 1 / (r_i · r_i (1 + cos θ_i)), which are ready together; r_{p-1} is
+ * L_{p-1} itself and 1 / L_{p-1}² a constant of the solve: 10 divider
+ * operations a sweep for p = 4 (5 roots, 5 divisions). What bounds a
+ * sweep on the CPUs measured is its arithmetic rather than this chain:
+ * cutting the chain (an experiment) left a 110-sweep solve's time as it
+ * was. The
  * link rotations are O(p²) per sweep, so this is for chains of at most
  * SHORT_PIVOTS pivots; a zero distance (an end or a target on a pivot)
  * hands the solve to the general sweep. Same turns in the same order as
@@ -475,9 +479,9 @@ SHORT_INLINE void short_quat_mul(double dst[4], const double a[4], const double 
     const short_quad_bits sign0 = {0, s, 0, s}, sign1 = {0, 0, s, s}, sign2 = {s, 0, 0, s};
     short_quad q;
     memcpy(&q, b, sizeof q);
-    short_quad p0 = (short_quad)((short_quad_bits)__builtin_shuffle(q, (short_quad_bits){3, 2, 1, 0}) ^ sign0);
-    short_quad p1 = (short_quad)((short_quad_bits)__builtin_shuffle(q, (short_quad_bits){2, 3, 0, 1}) ^ sign1);
-    short_quad p2 = (short_quad)((short_quad_bits)__builtin_shuffle(q, (short_quad_bits){1, 0, 3, 2}) ^ sign2);
+    short_quad p0 = (short_quad)((short_quad_bits)__builtin_shufflevector(q, q, 3, 2, 1, 0) ^ sign0);
+    short_quad p1 = (short_quad)((short_quad_bits)__builtin_shufflevector(q, q, 2, 3, 0, 1) ^ sign1);
+    short_quad p2 = (short_quad)((short_quad_bits)__builtin_shufflevector(q, q, 1, 0, 3, 2) ^ sign2);
     short_quad a0 = {a[0], a[0], a[0], a[0]}, a1 = {a[1], a[1], a[1], a[1]};
     short_quad a2 = {a[2], a[2], a[2], a[2]}, a3 = {a[3], a[3], a[3], a[3]};
     short_quad r = a3 * q + a0 * p0 + a1 * p1 + a2 * p2;
