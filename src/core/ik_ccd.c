@@ -506,11 +506,11 @@ SHORT_INLINE void short_roots2(double root[2], double inverse[2], double x0, dou
     memcpy(inverse, &inv, sizeof inv);
 }
 
-/* (1 / x0, 1 / x1) by one vector division */
-SHORT_INLINE void short_inverse2(double inverse[2], double x0, double x1)
+/* (n0 / x0, n1 / x1) by one vector division */
+SHORT_INLINE void short_divide2(double quotient[2], double n0, double x0, double n1, double x1)
 {
-    short_pair inv = 1.0 / (short_pair){x0, x1};
-    memcpy(inverse, &inv, sizeof inv);
+    short_pair q = (short_pair){n0, n1} / (short_pair){x0, x1};
+    memcpy(quotient, &q, sizeof q);
 }
 
 /* norm = (sqrt x0, sqrt x1), scale = 1 / norm, as quat_normalize's n and s */
@@ -538,10 +538,10 @@ SHORT_INLINE void short_roots2(double root[2], double inverse[2], double x0, dou
     inverse[1] = 1.0 / x1;
 }
 
-SHORT_INLINE void short_inverse2(double inverse[2], double x0, double x1)
+SHORT_INLINE void short_divide2(double quotient[2], double n0, double x0, double n1, double x1)
 {
-    inverse[0] = 1.0 / x0;
-    inverse[1] = 1.0 / x1;
+    quotient[0] = n0 / x0;
+    quotient[1] = n1 / x1;
 }
 
 SHORT_INLINE void short_norms2(double norm[2], double scale[2], double x0, double x1)
@@ -663,7 +663,7 @@ SHORT_INLINE void solve_short_p(ik_chain *chain, const double target[3], int max
     double u[SHORT_PIVOTS][3];          /* unit Z_i → target */
     double r[SHORT_PIVOTS];             /* |end - Z_i| at pivot i's turn */
     double squared[SHORT_PIVOTS];       /* r_i², the x whose root r_i is */
-    double inverse_x[SHORT_PIVOTS];     /* 1 / r_i² */
+    double half_inverse_x[SHORT_PIVOTS]; /* 1 / (2 r_i²) */
     double g[4] = {0.0, 0.0, 0.0, 1.0};
     double tw[3];                       /* target - Z_0, working frame */
     vec3_sub(tw, target, z0);
@@ -681,7 +681,8 @@ SHORT_INLINE void solve_short_p(ik_chain *chain, const double target[3], int max
     }
     const double inverse_reach = 1.0 / reach;
     const double last_length = chain->link_lengths[p - 1];
-    const double last_squared = last_length * last_length, last_inverse = 1.0 / last_squared;
+    const double last_squared = last_length * last_length, last_half_inverse = 0.5 / last_squared;
+    const double twice_reach = 2.0 * reach;
     const bool last_short = !(last_length >= 1e-12);
     while (iteration < max_iterations) {
         /* the target's direction from each pivot (they hold still), u_i =
@@ -767,38 +768,39 @@ SHORT_INLINE void solve_short_p(ik_chain *chain, const double target[3], int max
             /* within 0.01° of a half turn the half vector has no direction */
             degenerate |= !(cosine_r[i] >= 0.5e-8 * r[i]);
         }
-        /* 1 / r_i², and for the middle pivots 1 / (r_i · r_i (1 + cos θ_i))
-         * from its denominator r_i² + r_i s_i, one fused step after r_i:
-         * 1 / r_{i-1}² and the middle pivot i's are ready together, so they
-         * go in one division; 1 / r_{p-2}² alone, 1 / r_{p-1}² is fixed */
+        /* 1 / (2 r_i²) (the 1/2 of the turns below, exact in the
+         * numerator), and for the middle pivots 1 / (r_i · r_i (1 + cos
+         * θ_i)) from its denominator r_i² + r_i s_i, one fused step after
+         * r_i: r_{i-1}'s and the middle pivot i's are ready together, so
+         * they go in one division; r_{p-2}'s alone, r_{p-1}'s is fixed */
         double across_scale[SHORT_PIVOTS];
-        inverse_x[p - 1] = last_inverse;
+        half_inverse_x[p - 1] = last_half_inverse;
         if (p >= 2)
-            inverse_x[p - 2] = 1.0 / squared[p - 2];
+            half_inverse_x[p - 2] = 0.5 / squared[p - 2];
         SHORT_UNROLL
         for (int i = p - 2; i >= 1; i--) {
-            double inverse[2];
-            short_inverse2(inverse, squared[i - 1], squared[i] + r[i] * along_u[i]);
-            inverse_x[i - 1] = inverse[0];
-            across_scale[i] = inverse[1];
+            double quotient[2];
+            short_divide2(quotient, 0.5, squared[i - 1], 1.0, squared[i] + r[i] * along_u[i]);
+            half_inverse_x[i - 1] = quotient[0];
+            across_scale[i] = quotient[1];
         }
         /* the turns' quaternions, for the rotations only; |D_i|² =
          * (1 + cos θ_i) / 2 */
-        double d[SHORT_PIVOTS][4];
+        double d[SHORT_PIVOTS][4], half[SHORT_PIVOTS];
         SHORT_UNROLL
         for (int i = 0; i < p; i++) {
-            double half = 0.5 * r[i] * inverse_x[i]; /* 1 / (2 r) */
-            d[i][0] = (a[i][1] * u[i][2] - a[i][2] * u[i][1]) * half;
-            d[i][1] = (a[i][2] * u[i][0] - a[i][0] * u[i][2]) * half;
-            d[i][2] = (a[i][0] * u[i][1] - a[i][1] * u[i][0]) * half;
-            d[i][3] = cosine_r[i] * half;
+            half[i] = r[i] * half_inverse_x[i]; /* 1 / (2 r) */
+            d[i][0] = (a[i][1] * u[i][2] - a[i][2] * u[i][1]) * half[i];
+            d[i][1] = (a[i][2] * u[i][0] - a[i][0] * u[i][2]) * half[i];
+            d[i][2] = (a[i][0] * u[i][1] - a[i][1] * u[i][0]) * half[i];
+            d[i][3] = cosine_r[i] * half[i];
         }
         /* the links turned by the turns at pivots p-2 .. 1, each by two
          * reflections: v + (2 a·v / r) u - (h·v) h / (r (r + a·u)), with
          * h·v = a·v + r (u·v) and (h·v) h formed before the scale is */
         SHORT_UNROLL
         for (int i = p - 2; i >= 1; i--) {
-            double z = across_scale[i], twice = 2.0 * r[i] * inverse_x[i], h[3];
+            double z = across_scale[i], twice = 4.0 * half[i], h[3]; /* 2 / r */
             h[0] = a[i][0] + r[i] * u[i][0];
             h[1] = a[i][1] + r[i] * u[i][1];
             h[2] = a[i][2] + r[i] * u[i][2];
@@ -820,7 +822,7 @@ SHORT_INLINE void solve_short_p(ik_chain *chain, const double target[3], int max
         for (int m = 0; m < p - 1; m++)
             vec3_add(at_last, at_last, c[m]);
         vec3_sub(c[p - 1], a[0], at_last);
-        vec3_scale(tw, a[0], r[0] * (reach * inverse_x[0]));
+        vec3_scale(tw, a[0], r[0] * (twice_reach * half_inverse_x[0]));
         if (degenerate) {
             /* an end or the target on a pivot (no direction to turn to), or
              * a near half turn: the general sweep from here, from the
