@@ -14,6 +14,7 @@
 #include "cli/cli.h"
 #include "core/fk.h"
 #include "core/sample.h"
+#include "server/files.h"
 
 static const char fk_help[] =
     "usage: bvhd fk FILE [--rest | --frame N | --frames A:B[:STEP] | --time T [--loop]]\n"
@@ -152,6 +153,7 @@ static int write_f32_frames(const bvh_clip *clip, int first, int step, int count
         *rc = CLI_EXIT_FAILURE;
         return 1;
     }
+    files_populate(positions, values * sizeof *positions);
     if (count > 0)
         fk_frames_parallel(clip, first, step, count, NULL, NULL, positions);
     fwrite(positions, sizeof *positions, values, stdout);
@@ -256,6 +258,8 @@ int cmd_fk(int argc, char **argv)
     double *positions = malloc((count ? (size_t)count : 1) * joints * 3 * sizeof *positions);
     double *orientations = malloc((count ? (size_t)count : 1) * joints * 4 * sizeof *orientations);
     double *local = malloc(joints * 7 * sizeof *local);
+    files_populate(positions, (count ? (size_t)count : 1) * joints * 3 * sizeof *positions);
+    files_populate(orientations, (count ? (size_t)count : 1) * joints * 4 * sizeof *orientations);
     if (positions == NULL || orientations == NULL || local == NULL) {
         fprintf(stderr, "bvhd: out of memory\n");
         rc = CLI_EXIT_FAILURE;

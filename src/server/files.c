@@ -9,6 +9,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/mman.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
@@ -92,6 +93,23 @@ int files_write_atomic_identity(const char *path, const char *data, size_t lengt
     return 0;
 }
 
+void files_populate(void *data, size_t length)
+{
+#if defined(__linux__) && defined(MADV_POPULATE_WRITE)
+    long page = sysconf(_SC_PAGESIZE);
+    if (data == NULL || page <= 0 || length < FILES_POPULATE_MIN)
+        return;
+    uintptr_t mask = (uintptr_t)page - 1;
+    uintptr_t start = ((uintptr_t)data + mask) & ~mask;
+    uintptr_t end = ((uintptr_t)data + length) & ~mask;
+    if (end > start)
+        (void)madvise((void *)start, end - start, MADV_POPULATE_WRITE);
+#else
+    (void)data;
+    (void)length;
+#endif
+}
+
 int files_read_all(const char *path, char **data_out, size_t *length_out)
 {
     *data_out = NULL;
@@ -110,6 +128,7 @@ int files_read_all(const char *path, char **data_out, size_t *length_out)
     size_t length = 0;
     char *data = malloc(capacity);
     int saved = data ? 0 : ENOMEM;
+    files_populate(data, capacity);
     while (data) {
         size_t got = fread(data + length, 1, capacity - length - 1, file);
         length += got;

@@ -38,7 +38,19 @@ int files_write_atomic_identity(const char *path, const char *data, size_t lengt
                                 files_identity *written_out);
 
 /* Read a whole file (or a pipe) into a new NUL-terminated buffer (caller
- * frees). Returns 0, or -1 with errno set (EISDIR for a directory). */
+ * frees), its pages made first (files_populate). Returns 0, or -1 with
+ * errno set (EISDIR for a directory). */
 int files_read_all(const char *path, char **data_out, size_t *length_out);
+
+/* Make the pages of a new buffer of at least FILES_POPULATE_MIN bytes that
+ * is about to be written through (Linux: madvise MADV_POPULATE_WRITE, one
+ * call for all of them), instead of one page fault per 4 KiB page on the
+ * first write to it. A hint: nothing happens where the kernel (before
+ * 5.14) or the platform has no such call, or when it fails. On a
+ * virtualised host a page fault can cost 10 us (bench_core measures it):
+ * `bvhd fk` of the longest shared clip (2.6 MB) made 1446 faults, 475 with
+ * its file buffer and output populated. */
+enum { FILES_POPULATE_MIN = 64 * 1024 };
+void files_populate(void *data, size_t length);
 
 #endif
