@@ -7,8 +7,11 @@
 // prints for each step: frames expected vs received, the share delivered on
 // time, how late the late ones were, and the daemon's CPU time per 1000
 // frames (utime + stime from /proc/PID/stat, before and after the window).
-// Growth stops, per format, at the first N under 99 % on time, at the last
-// level, or when the time budget would be exceeded.
+// A step under 99 % on time is measured once more (a second window, marked
+// "again"; bench_stream_client.c does the same: a host stall can take a
+// whole window). Growth stops, per format, at the first N whose two windows
+// are both under 99 % on time, at the last level, or when the time budget
+// would be exceeded.
 //
 // Definitions:
 //   origin     arrival of a stream's "subscribed" reply: the server starts
@@ -272,10 +275,16 @@ async function main() {
         console.log(`${format.padEnd(7)}${pad(count, 6)}  not run: the ${options.budget} s budget would be exceeded`);
         break;
       }
-      const row = await runStep(info.port, format, count, options);
+      let row = await runStep(info.port, format, count, options);
       printRow(row, baseline);
       rows.push(row);
       baseline ??= row;
+      if (row.onTimeShare < 0.99) {
+        console.log(`${format.padEnd(7)}${pad(count, 6)}  again:`);
+        row = await runStep(info.port, format, count, options);
+        printRow(row, baseline);
+        rows.push(row);
+      }
       if (row.onTimeShare >= 0.99) best[format] = count;
       else break;
     }

@@ -7,7 +7,7 @@
 # log off, ws_max_clients raised, no per-address cap (every load connection is 127.0.0.1), loopback, free ports) from a temporary
 # config, runs a load client against it (N concurrent 60 fps streams of
 # walk, JSON then binary, growing N until under 99 % of frames arrive on
-# time), and stops the daemon. The load client is build/bench/
+# time in two windows of the same N), and stops the daemon. The load client is build/bench/
 # bench_stream_client (C, epoll or libwebsockets; `make build/bench/bench_stream_client`),
 # or bench/bench_stream.mjs (Node) with BENCH_STREAM_CLIENT=node. The
 # definitions (on time, expected, CPU per 1000 frames) are at the top of

@@ -8,7 +8,11 @@
  * received, the share on time, the p99 lateness, the daemon's CPU time per
  * 1000 frames (utime + stime of /proc/PID/stat around the window) and this
  * client's own CPU share, so a step the client cannot carry is marked as
- * such. Growth stops, per format, at the first N under 99 % on time.
+ * such. A step under 99 % on time is measured once more (a second window,
+ * printed as "again"): on this shared host a stall of a second or two can
+ * take a whole 3 s window, as when the bare-send floor of the same run
+ * missed its own ticks at 500 connections. Growth stops, per format, at the
+ * first N whose two windows are both under 99 % on time.
  *
  * The definitions are bench/bench_stream.mjs's (the Node client):
  *   origin    arrival of the stream's "subscribed" reply
@@ -447,7 +451,7 @@ int main(int argc, char **argv)
     for (int f = 0; f < 2; f++) {
         if (!opt.formats[f])
             continue;
-        for (int l = 0; l < opt.level_count; l++) {
+        for (int l = 0, again = 0; l < opt.level_count; l++) {
             step_result r;
             int rc = run_step(&opt, f == 1, opt.levels[l], &r);
             double share = r.expected ? (double)r.on_time / (double)r.expected : 0;
@@ -457,16 +461,23 @@ int main(int argc, char **argv)
                 status = 1;
                 break;
             }
-            printf("%-7s%6d%10lld%10lld%10.2f%13.1f%10.0f%14.2f%13.0f%s%s%s%s\n",
+            printf("%-7s%6d%10lld%10lld%10.2f%13.1f%10.0f%14.2f%13.0f%s%s%s%s%s\n",
                    f ? "binary" : "json", opt.levels[l], r.expected, r.received, share * 100,
                    r.p99_late_ms, r.server_cpu_s / r.wall_s * 100, per_thousand,
                    r.client_cpu_s / r.wall_s * 100,
                    r.server_cpu_s / r.wall_s >= 0.9 ? "  server-bound" : "",
                    r.client_cpu_s / r.wall_s >= 0.9 * opt.threads ? "  client-bound" : "",
-                   r.error[0] ? "  (e.g. " : "", r.error[0] ? r.error : "");
+                   again ? "  again" : "", r.error[0] ? "  (e.g. " : "",
+                   r.error[0] ? r.error : "");
             fflush(stdout);
             if (isnan(best_cpu[f]) || share >= 0.99)
                 best_cpu[f] = per_thousand;
+            if (share < 0.99 && !again) {
+                again = 1; /* the same N, once more */
+                l--;
+                continue;
+            }
+            again = 0;
             if (share < 0.99)
                 break;
             best[f] = opt.levels[l];
