@@ -255,11 +255,12 @@ int cmd_fk(int argc, char **argv)
         bvh_clip_free(clip);
         return rc;
     }
-    double *positions = malloc((count ? (size_t)count : 1) * joints * 3 * sizeof *positions);
-    double *orientations = malloc((count ? (size_t)count : 1) * joints * 4 * sizeof *orientations);
+    size_t poses = (count ? (size_t)count : 1) * joints;
+    double *positions = malloc(poses * 3 * sizeof *positions);
+    double *orientations = malloc(poses * 4 * sizeof *orientations);
     double *local = malloc(joints * 7 * sizeof *local);
-    files_populate(positions, (count ? (size_t)count : 1) * joints * 3 * sizeof *positions);
-    files_populate(orientations, (count ? (size_t)count : 1) * joints * 4 * sizeof *orientations);
+    files_populate(positions, poses * 3 * sizeof *positions);
+    files_populate(orientations, poses * 4 * sizeof *orientations);
     if (positions == NULL || orientations == NULL || local == NULL) {
         fprintf(stderr, "bvhd: out of memory\n");
         rc = CLI_EXIT_FAILURE;

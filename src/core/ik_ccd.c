@@ -468,11 +468,11 @@ typedef long long short_quad_bits __attribute__((vector_size(32)));
  * result is the same to the bit, in a quarter of the arithmetic:
  *     a3 (b0, b1, b2, b3) + a0 (b3, -b2, b1, -b0) + a1 (b2, b3, -b0, -b1)
  *     + a2 (-b1, b0, b3, -b2)
- * The sign flips are logic operations (off the multipliers). On two-lane
- * vectors it is the pair form (x, y), (z, w) this replaced; with AVX2 one
- * multiply and three fused steps where the pairs took two and six: 0.96..
- * 0.97x the time of a solve (the short solve composes 2p - 2 products a
- * sweep). */
+ * The sign flips are logic operations (off the multipliers). With AVX2,
+ * one multiply and three fused steps where the (x, y), (z, w) pairs it
+ * replaced took two and six: 0.96..0.97x the time of a solve (the short
+ * solve composes 2p - 2 products a sweep); where the target's vectors are
+ * narrower (the portable build: SSE2 pairs), GCC splits each operation. */
 SHORT_INLINE void short_quat_mul(double dst[4], const double a[4], const double b[4])
 {
     const long long s = (long long)(1ULL << 63);
@@ -690,7 +690,7 @@ SHORT_INLINE void solve_short_p(ik_chain *chain, const double target[3], int max
          * square root; the recurrence needs c_{i-1}·u_i = (c_{i-1}·b_i)/|b_i|,
          * so the dot product does not wait for u_i */
         double at[3] = {0.0, 0.0, 0.0}; /* Z_i - Z_0 */
-        double twice_along[SHORT_PIVOTS]; /* 2 c_{i-1}·u_i */
+        double twice_along[SHORT_PIVOTS]; /* 2 c_{i-1}·u_i, i < p - 1 (lead below for p - 1) */
         double b[SHORT_PIVOTS][3];
         double q[SHORT_PIVOTS];          /* |b_i|² */
         double root_q[SHORT_PIVOTS], inverse_q[SHORT_PIVOTS];
@@ -726,8 +726,9 @@ SHORT_INLINE void solve_short_p(ik_chain *chain, const double target[3], int max
         for (int i = 1; i < p; i++) {
             double inverse_b = root_q[i] * inverse_q[i];
             double twice_cb = 2.0 * vec3_dot(c[i - 1], b[i]);
-            twice_along[i] = twice_cb * inverse_b;
-            if (i == p - 1)
+            if (i < p - 1)
+                twice_along[i] = twice_cb * inverse_b;
+            else
                 lead = (last_length * twice_cb) * inverse_q[i];
             vec3_scale(u[i], b[i], inverse_b);
         }
