@@ -1633,25 +1633,38 @@ describe('stream threads: a daemon with ws_threads 3', () => {
 
   test('clients on every thread get their frames; /metrics counts them all', async () => {
     const clients = await Promise.all(Array.from({ length: 6 }, () => StreamClient.open(server.wsPort)));
-    await Promise.all(clients.map((c, i) => c.subscribe({ clip: 'walk', fps: 60, format: i % 2 ? 'binary' : 'json' })));
-    // counts, not timing (the stream tests above judge the schedule)
-    await eventually(() => clients.every((c) => c.messages.filter(isFrame).length >= 30), 10000,
-      'every client has 30 frames');
-    // paused (the ack follows any frame already written): the counters stand still
-    await Promise.all(clients.map((c) => c.request({ type: 'pause' })));
-    const text = await getMetrics(server);
-    assert.equal(metric(text, 'bvhd_websocket_clients'), 6);
-    const counters = clientCounters(text);
-    assert.equal(Object.keys(counters).length, 6, `per-client lines: ${JSON.stringify(counters)}`);
-    const sent = Object.values(counters).reduce((sum, c) => sum + c.sent, 0);
-    assert.equal(metric(text, 'bvhd_websocket_frames_sent_total'), sent);
-    const received = clients.reduce((sum, c) => sum + c.messages.filter(isFrame).length, 0);
-    assert.ok(sent >= received && sent <= received + 6, `sent ${sent}, received ${received}`);
-    // the same frame on every thread: each thread's grid encodes it alike
-    const first = clients.filter((c, i) => i % 2 === 0).map((c) => c.messages.find(isFrame));
-    assert.ok(Array.isArray(first[0].positions) && first[0].positions.length > 0);
-    for (const f of first) assert.deepEqual([f.t, f.positions], [first[0].t, first[0].positions]);
-    for (const c of clients) c.close();
+    try {
+      await Promise.all(clients.map((c, i) => c.subscribe({ clip: 'walk', fps: 60, format: i % 2 ? 'binary' : 'json' })));
+      // counts, not timing (the stream tests above judge the schedule)
+      await eventually(() => clients.every((c) => c.messages.filter(isFrame).length >= 30), 10000,
+        'every client has 30 frames');
+      // paused (the ack follows any frame already written): the counters stand still
+      await Promise.all(clients.map((c) => c.request({ type: 'pause' })));
+      const text = await getMetrics(server);
+      assert.equal(metric(text, 'bvhd_websocket_clients'), 6);
+      const counters = clientCounters(text);
+      assert.equal(Object.keys(counters).length, 6, `per-client lines: ${JSON.stringify(counters)}`);
+      const sent = Object.values(counters).reduce((sum, c) => sum + c.sent, 0);
+      assert.equal(metric(text, 'bvhd_websocket_frames_sent_total'), sent);
+      const received = clients.reduce((sum, c) => sum + c.messages.filter(isFrame).length, 0);
+      assert.ok(sent >= received && sent <= received + 6, `sent ${sent}, received ${received}`);
+      // the same frame on every thread: each thread's grid encodes it alike.
+      // Compared at the grid times every JSON client got, not their first
+      // frames: a thread that falls behind (a loaded CI host) skips the frames
+      // it is late for, so two first frames may lie a grid step apart.
+      const byTime = clients.filter((c, i) => i % 2 === 0)
+        .map((c) => new Map(c.messages.filter(isFrame).map((f) => [f.t, f.positions])));
+      const common = [...byTime[0].keys()].filter((t) => byTime.every((m) => m.has(t)));
+      assert.ok(common.length >= 10, `${common.length} grid times seen by every JSON client`);
+      for (const t of common) {
+        const positions = byTime[0].get(t);
+        assert.ok(Array.isArray(positions) && positions.length > 0);
+        for (const m of byTime) assert.deepEqual(m.get(t), positions, `frame at t ${t}`);
+      }
+    } finally {
+      // a failure above must not leave the slots of the next test taken
+      for (const c of clients) c.close();
+    }
     await eventually(async () => metric(await getMetrics(server), 'bvhd_websocket_clients') === 0, 3000,
       'bvhd_websocket_clients back to 0');
   });
