@@ -1540,7 +1540,13 @@ describe('stream frame grid: shared frames on k / fps of clip time', () => {
     for (const c of [a, b, ba, bb]) c.close();
     const byT = (client) => new Map(client.messages.filter(isFrame).map((f) => [f.t, f]));
     const [fa, fb] = [byT(a), byT(b)];
-    assert.ok(Math.abs(b.messages.find(isFrame).t - 18 / 60) < 1e-6, 'from 0.3 + 0.4/60 snaps to 18/60');
+    // from 0.3 + 0.4/60 snaps to 18/60; a thread late for that first tick
+    // (a loaded CI host) skips to the frame it is on time for, so a step or
+    // two later is allowed here (the seek test below judges the rounding on a
+    // paused client, where nothing can be late)
+    const firstB = b.messages.find(isFrame).t * 60;
+    assert.ok(Math.abs(firstB - Math.round(firstB)) < 1e-4 && Math.round(firstB) >= 18 && Math.round(firstB) <= 20,
+      `from 0.3 + 0.4/60 starts at ${firstB}/60, want 18/60`);
     let common = 0;
     for (const [t, frame] of fa) {
       assert.ok(Math.abs(t * 60 - Math.round(t * 60)) < 1e-4, `t ${t} is on the 1/60 grid`);
