@@ -115,6 +115,37 @@ describe('the viewer at 1400×900 and 390×844 on real rigs', { skip, timeout: 4
       }
     });
 
+    // The status numbers change width as they count (3 → 12 fps, 9 → 19
+    // dropped): the header must not reflow with them, or the 3D view jumps
+    // under the user's finger (it once wrapped Panel and ? onto a line of
+    // their own on a phone, moving the canvas 19 px down).
+    test(`${size.name}: the 3D view stays put while the status numbers grow`, async () => {
+      const page = await open(size, 'clip=walk');
+      try {
+        await page.keyboard.press('Space');
+        await page.waitForFunction(() => !window.bvhd.state.transport.playing);
+        // the texts the page writes, set and measured in one task (the layout is
+        // computed on the read, before the page's next frame writes its own)
+        const place = (fps, dropped) => page.evaluate(([f, d]) => {
+          document.getElementById('status-fps').textContent = `${f} fps drawn`;
+          document.getElementById('status-dropped').textContent = `${d} dropped`;
+          const r = document.getElementById('view').getBoundingClientRect();
+          const h = document.getElementById('header-buttons').getBoundingClientRect();
+          return { view: [r.x, r.y, r.width, r.height], buttonsInside: h.right <= innerWidth + 0.5 && h.left >= -0.5 };
+        }, [fps, dropped]);
+        const seen = [];
+        for (const [fps, dropped] of [[0, 0], [9, 9], [60, 19], [120, 4321], [144, 1234567], [3, 0]]) {
+          seen.push({ fps, dropped, ...(await place(fps, dropped)) });
+        }
+        for (const s of seen) {
+          assert.deepEqual(s.view, seen[0].view, `the view at ${s.fps} fps drawn, ${s.dropped} dropped: ${JSON.stringify(seen)}`);
+          assert.ok(s.buttonsInside, `Panel and ? inside the window at ${s.fps} fps, ${s.dropped} dropped`);
+        }
+      } finally {
+        await page.close();
+      }
+    });
+
     test(`${size.name}: a Bandai Namco walk stays framed with follow on; the reference root is not drawn`, async () => {
       const page = await open(size, `clip=${BANDAI}`);
       try {
@@ -396,7 +427,10 @@ describe('the viewer at 1400×900 and 390×844 on real rigs', { skip, timeout: 4
           }) };
         });
         assert.ok(restJoints.offset.some((v) => Math.abs(v) > 1), `rest offset ${restJoints.offset}`);
-        for (const { name, p } of restJoints.points) assert.ok(near(restSilhouette, restOn.width, rect, p), `rest pose: ${name} is outside the body`);
+        // the canvas's place now, not at frame 10 (a header that reflowed in
+        // between once moved it 19 px and failed this)
+        const restRect = await page.evaluate(() => document.getElementById('view').getBoundingClientRect().toJSON());
+        for (const { name, p } of restJoints.points) assert.ok(near(restSilhouette, restOn.width, restRect, p), `rest pose: ${name} is outside the body`);
         await setBodyByKey(page, true);
         await page.screenshot({ path: path.join(shots, `layout-${size.name}-body-rest.png`) });
       } finally {
