@@ -1,6 +1,6 @@
 # bvhd - a network animation server.
 #
-#   make          build build/bvhd (optimised)
+#   make          build build/bvhd and build/bvhd-server, the daemon it runs (optimised)
 #   make test     build everything with AddressSanitizer + UBSan and run every test
 #   make bench    build optimised benchmarks and run them on the shared clips
 #   make tsan     build build/tsan/bvhd under ThreadSanitizer
@@ -94,17 +94,36 @@ $(BUILD)/tsan/%.o: %.c | deps
 	@$(if $(Q),echo "  CC tsan $<")
 	$(Q)$(CC) $(WARN) $(TSAN) $(FILE_CFLAGS) $(PKG_CFLAGS) -Isrc -MMD -MP -c $< -o $@
 
-# ---- the program -------------------------------------------------------------
-$(BUILD)/bvhd: $(call rel_objs,$(CORE_SRC) $(API_SRC) $(SERVER_SRC) $(CLI_SRC))
+# ---- the programs ------------------------------------------------------------
+# bvhd, the command, links jansson and liblo only; `bvhd serve` execs
+# bvhd-server, the daemon, from the same directory (src/cli/serve_launch.c):
+# libmicrohttpd and libwebsockets bring GnuTLS, OpenSSL and fifteen more
+# libraries, whose loading was most of a short `bvhd fk` run.
+SERVE_ONLY_SRC := src/cli/cmd_serve.c src/cli/server_main.c
+BVHD_SRC   := $(CORE_SRC) $(API_SRC) $(filter-out $(SERVE_ONLY_SRC),$(CLI_SRC)) \
+              src/server/files.c src/server/vmc.c
+SERVER_BIN_SRC := $(CORE_SRC) $(API_SRC) $(SERVER_SRC) $(SERVE_ONLY_SRC) src/cli/cli.c
+CLI_LIBS   = $(shell pkg-config --libs jansson liblo 2>/dev/null)
+
+$(BUILD)/bvhd: $(call rel_objs,$(BVHD_SRC)) | $(BUILD)/bvhd-server
+	@$(if $(Q),echo "  LD      $@")
+	$(Q)$(CC) $(OPT) $^ $(CLI_LIBS) -lpthread -lm -o $@
+$(BUILD)/bvhd-server: $(call rel_objs,$(SERVER_BIN_SRC))
 	@$(if $(Q),echo "  LD      $@")
 	$(Q)$(CC) $(OPT) $^ $(PKG_LIBS) -lpthread -lm -o $@
 
-$(BUILD)/san/bvhd: $(call san_objs,$(CORE_SRC) $(API_SRC) $(SERVER_SRC) $(CLI_SRC))
+$(BUILD)/san/bvhd: $(call san_objs,$(BVHD_SRC)) | $(BUILD)/san/bvhd-server
+	@$(if $(Q),echo "  LD san  $@")
+	$(Q)$(CC) $(SAN) $^ $(CLI_LIBS) -lpthread -lm -o $@
+$(BUILD)/san/bvhd-server: $(call san_objs,$(SERVER_BIN_SRC))
 	@$(if $(Q),echo "  LD san  $@")
 	$(Q)$(CC) $(SAN) $^ $(PKG_LIBS) -lpthread -lm -o $@
 
 # the daemon under ThreadSanitizer: tests/e2e/race.test.mjs runs it (BVHD_TSAN_BIN)
-$(BUILD)/tsan/bvhd: $(call tsan_objs,$(CORE_SRC) $(API_SRC) $(SERVER_SRC) $(CLI_SRC))
+$(BUILD)/tsan/bvhd: $(call tsan_objs,$(BVHD_SRC)) | $(BUILD)/tsan/bvhd-server
+	@$(if $(Q),echo "  LD tsan $@")
+	$(Q)$(CC) $(TSAN) $^ $(CLI_LIBS) -lpthread -lm -o $@
+$(BUILD)/tsan/bvhd-server: $(call tsan_objs,$(SERVER_BIN_SRC))
 	@$(if $(Q),echo "  LD tsan $@")
 	$(Q)$(CC) $(TSAN) $^ $(PKG_LIBS) -lpthread -lm -o $@
 
@@ -200,14 +219,15 @@ bench: $(BUILD)/bench/bench_core $(BUILD)/bench/bench_ik $(BUILD)/bench/bench_pe
 # Conventional places (GNU names); DESTDIR is prepended to every path that is
 # written, never to a path compiled into the binary or written into a file.
 #   $(BINDIR)/bvhd                 the program
+#   $(BINDIR)/bvhd-server          the daemon, which `bvhd serve` runs
 #   $(WEBDIR)/                     the viewer (web/)
 #   $(CONFIG_FILE)                 the default config; an existing one is kept
 #   $(CLIPSDIR)/walk.bvh           the default clip; an existing one is kept
 #   $(UNITDIR)/bvhd.service        the systemd unit (config/bvhd.service)
-# The installed binary is built with those paths compiled in
-# (build/inst/bvhd: src/server/config.c gets -DBVHD_INSTALLED_*), so an
+# The installed daemon is built with those paths compiled in
+# (build/inst/bvhd-server: src/server/config.c gets -DBVHD_INSTALLED_*), so an
 # installed `bvhd serve` started anywhere without flags reads $(CONFIG_FILE),
-# whose web_dir and clips_dir name $(WEBDIR) and $(CLIPSDIR). build/bvhd
+# whose web_dir and clips_dir name $(WEBDIR) and $(CLIPSDIR). build/bvhd-server
 # knows no installed paths: in a checkout everything is relative to the
 # working directory, as before. The unit's StateDirectory=bvhd means
 # /var/lib/bvhd: keep LOCALSTATEDIR=/var when the unit is used.
@@ -240,7 +260,7 @@ $(BUILD)/inst/config.o: src/server/config.c $(BUILD)/inst/paths | deps
 	@$(if $(Q),echo "  CC inst $<")
 	$(Q)$(CC) $(WARN) $(OPT) $(PKG_CFLAGS) $(INSTALL_DEFS) -Isrc -MMD -MP -c $< -o $@
 
-$(BUILD)/inst/bvhd: $(filter-out $(BUILD)/rel/src/server/config.o,$(call rel_objs,$(CORE_SRC) $(API_SRC) $(SERVER_SRC) $(CLI_SRC))) $(BUILD)/inst/config.o
+$(BUILD)/inst/bvhd-server: $(filter-out $(BUILD)/rel/src/server/config.o,$(call rel_objs,$(SERVER_BIN_SRC))) $(BUILD)/inst/config.o
 	@$(if $(Q),echo "  LD inst $@")
 	$(Q)$(CC) $(OPT) $^ $(PKG_LIBS) -lpthread -lm -o $@
 
@@ -257,10 +277,11 @@ $(BUILD)/inst/bvhd.service: config/bvhd.service $(BUILD)/inst/paths
 	grep -qxF 'ExecStart=$(BINDIR)/bvhd serve --config $(CONFIG_FILE)' $@.new
 	mv $@.new $@
 
-install: $(BUILD)/inst/bvhd $(BUILD)/inst/bvhd.json $(BUILD)/inst/bvhd.service
+install: $(BUILD)/bvhd $(BUILD)/inst/bvhd-server $(BUILD)/inst/bvhd.json $(BUILD)/inst/bvhd.service
 	$(INSTALL) -d '$(DESTDIR)$(BINDIR)' '$(DESTDIR)$(WEBDIR)' '$(DESTDIR)$(SYSCONFDIR)/bvhd' \
 	    '$(DESTDIR)$(CLIPSDIR)' '$(DESTDIR)$(UNITDIR)'
-	$(INSTALL) -m 755 $(BUILD)/inst/bvhd '$(DESTDIR)$(BINDIR)/bvhd'
+	$(INSTALL) -m 755 $(BUILD)/bvhd '$(DESTDIR)$(BINDIR)/bvhd'
+	$(INSTALL) -m 755 $(BUILD)/inst/bvhd-server '$(DESTDIR)$(BINDIR)/bvhd-server'
 	@set -e; for f in $(WEB_FILES); do \
 	    $(INSTALL) -D -m 644 "web/$$f" '$(DESTDIR)$(WEBDIR)/'"$$f"; done
 	@echo "  installed web/ in $(DESTDIR)$(WEBDIR)"
@@ -277,7 +298,7 @@ install: $(BUILD)/inst/bvhd $(BUILD)/inst/bvhd.json $(BUILD)/inst/bvhd.service
 # Removes what install put; a file the operator changed stays, and so does a
 # directory that still holds something.
 uninstall: $(BUILD)/inst/bvhd.json
-	rm -f '$(DESTDIR)$(BINDIR)/bvhd' '$(DESTDIR)$(UNITDIR)/bvhd.service'
+	rm -f '$(DESTDIR)$(BINDIR)/bvhd' '$(DESTDIR)$(BINDIR)/bvhd-server' '$(DESTDIR)$(UNITDIR)/bvhd.service'
 	@set -e; for f in $(WEB_FILES); do rm -f '$(DESTDIR)$(WEBDIR)/'"$$f"; done
 	@if [ -d '$(DESTDIR)$(WEBDIR)' ]; then \
 	    find '$(DESTDIR)$(WEBDIR)' -depth -type d -empty -delete; fi

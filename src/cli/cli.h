@@ -59,7 +59,11 @@ int cmd_export(int argc, char **argv);
 int cmd_keyframes(int argc, char **argv);
 int cmd_ik(int argc, char **argv);
 int cmd_ik_compare(int argc, char **argv);
+/* The daemon (bvhd-server's main). */
 int cmd_serve(int argc, char **argv);
+/* bvhd serve: exec bvhd-server, beside this program, with these options;
+ * returns (CLI_EXIT_FAILURE) only when that fails. */
+int cmd_serve_launch(int argc, char **argv);
 int cmd_vmc(int argc, char **argv);
 
 #endif

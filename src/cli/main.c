@@ -18,7 +18,7 @@ static const struct {
     {"export", cmd_export, "write a clip as glTF 2.0 (.glb or .gltf): skeleton, skin, animation"},
     {"ik", cmd_ik, "move a joint to a target: solve one IK chain"},
     {"ik-compare", cmd_ik_compare, "compare IK solvers, chains, targets and iterations in a table"},
-    {"serve", cmd_serve, "run the HTTP server (JSON API and the browser viewer)"},
+    {"serve", cmd_serve_launch, "run the HTTP server (JSON API and the browser viewer)"},
     {"keyframes", cmd_keyframes, "interpolate a JSON keyframe spec into a BVH clip"},
     {"vmc", cmd_vmc, "play a humanoid clip to a VMC receiver (OSC/UDP, VSeeFace, Warudo)"},
 };

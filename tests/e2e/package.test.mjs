@@ -205,13 +205,20 @@ describe('Dockerfile', () => {
     });
   });
 
-  test('the runtime stage installs the packages of the libraries bvhd links, and no others', (t) => {
+  test('the runtime stage installs the packages of the libraries bvhd and bvhd-server link, and no others', (t) => {
     const reason = buildMissing || missing('readelf', 'ldd', 'dpkg', 'dpkg-query');
     if (reason) return t.skip(reason);
-    const binary = path.join(installed.dest, 'usr/local/bin/bvhd');
-    const dynamic = run('readelf', ['-d', binary]).stdout;
-    const sonames = [...dynamic.matchAll(/\(NEEDED\)\s+Shared library: \[([^\]]+)\]/g)].map((m) => m[1]);
-    assert.ok(sonames.length >= 4, `NEEDED entries: ${sonames}`);
+    const sonames = [], binaryOf = new Map();
+    for (const name of ['bvhd', 'bvhd-server']) {
+      const binary = path.join(installed.dest, 'usr/local/bin', name);
+      const dynamic = run('readelf', ['-d', binary]).stdout;
+      for (const [, soname] of dynamic.matchAll(/\(NEEDED\)\s+Shared library: \[([^\]]+)\]/g)) {
+        if (binaryOf.has(soname)) continue;
+        sonames.push(soname);
+        binaryOf.set(soname, binary);
+      }
+    }
+    assert.ok(sonames.length >= 6, `NEEDED entries: ${sonames}`);
     const runtimePackages = aptPackages(runtime);
     // every Debian image holds the Essential packages and what they depend on
     const essentialNeeds = new Set();
@@ -223,14 +230,14 @@ describe('Dockerfile', () => {
     }
     const needed = new Set();
     for (const soname of sonames) {
-      const owner = packageOf(binary, soname);
+      const owner = packageOf(binaryOf.get(soname), soname);
       assert.ok(owner, `no Debian package ships ${soname}`);
       if (essentialNeeds.has(owner)) continue; // in every Debian image (libc6)
       needed.add(owner);
       assert.ok(runtimePackages.includes(owner), `${soname} is in ${owner}, which the runtime stage does not install`);
     }
     const libraries = runtimePackages.filter((p) => p.startsWith('lib'));
-    assert.deepEqual(libraries.sort(), [...needed].sort(), 'runtime library packages differ from what bvhd links');
+    assert.deepEqual(libraries.sort(), [...needed].sort(), 'runtime library packages differ from what bvhd and bvhd-server link');
   });
 
   test('the build stage installs cmocka and runs the unit tests before installing', () => {
@@ -278,8 +285,9 @@ describe('make install with DESTDIR', () => {
   test('puts the binary, viewer, config, clip and unit in their conventional places', (t) => {
     if (buildMissing) return t.skip(buildMissing);
     const dest = installed.dest;
-    const binary = path.join(dest, 'usr/local/bin/bvhd');
-    assert.ok(statSync(binary).mode & 0o111, 'bvhd is executable');
+    for (const name of ['bvhd', 'bvhd-server']) {
+      assert.ok(statSync(path.join(dest, 'usr/local/bin', name)).mode & 0o111, `${name} is executable`);
+    }
     const webDir = path.join(dest, 'usr/local/share/bvhd/web');
     const repoWeb = path.join(projectRoot, 'web');
     assert.deepEqual(filesBelow(webDir), filesBelow(repoWeb));
@@ -315,7 +323,7 @@ describe('make install with DESTDIR', () => {
     make(['uninstall', ...destVars(dest)]);
     assert.equal(readFileSync(configPath, 'utf8'), operatorConfig, 'uninstall keeps a changed config');
     assert.deepEqual(readdirSync(clips), ['upload.bvh'], 'the unchanged walk.bvh goes, the upload stays');
-    for (const gone of ['usr/local/bin/bvhd', 'usr/local/share/bvhd', 'usr/local/lib/systemd/system/bvhd.service']) {
+    for (const gone of ['usr/local/bin/bvhd', 'usr/local/bin/bvhd-server', 'usr/local/share/bvhd', 'usr/local/lib/systemd/system/bvhd.service']) {
       assert.ok(!existsSync(path.join(dest, gone)), `${gone} is removed`);
     }
   });

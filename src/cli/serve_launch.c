@@ -1,0 +1,42 @@
+/* serve_launch.c - bvhd serve: exec the daemon, bvhd-server, from the
+ * directory this program runs from.
+ *
+ * The daemon is a program of its own so that every other subcommand starts
+ * with jansson and liblo alone: libmicrohttpd and libwebsockets bring in
+ * GnuTLS, OpenSSL and fifteen more libraries, whose loading and relocation
+ * was most of a `bvhd fk` run on a short clip. exec keeps the process, its
+ * pid, descriptors and environment (NOTIFY_SOCKET, BVHD_ADMIN_TOKEN), so
+ * systemd, docker and scripts that start `bvhd serve` see no difference. */
+#include <errno.h>
+#include <limits.h>
+#include <stdio.h>
+#include <string.h>
+#include <unistd.h>
+
+#include "cli/cli.h"
+
+enum { LAUNCH_PATH_MAX = 4096 };
+
+int cmd_serve_launch(int argc, char **argv)
+{
+    (void)argc;
+    static const char server_name[] = "bvhd-server";
+    char path[LAUNCH_PATH_MAX];
+    /* the running executable, its symbolic links resolved */
+    ssize_t n = readlink("/proc/self/exe", path, sizeof path - sizeof server_name - 1);
+    if (n <= 0 || (size_t)n >= sizeof path - sizeof server_name - 1) {
+        fprintf(stderr, "bvhd: cannot start the server: cannot tell where bvhd runs from "
+                        "(/proc/self/exe: %s); run %s, installed beside bvhd, instead\n",
+                n < 0 ? strerror(errno) : "path too long", server_name);
+        return CLI_EXIT_FAILURE;
+    }
+    path[n] = '\0';
+    char *slash = strrchr(path, '/');
+    size_t dir = slash ? (size_t)(slash - path) + 1 : 0;
+    memcpy(path + dir, server_name, sizeof server_name);
+    argv[0] = path; /* the server's own name in ps, its usage and its logs */
+    execv(path, argv);
+    fprintf(stderr, "bvhd: cannot start the server %s: %s (make builds it, and make install "
+                    "installs it, beside bvhd)\n", path, strerror(errno));
+    return CLI_EXIT_FAILURE;
+}
