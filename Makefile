@@ -3,10 +3,10 @@
 #   make          build build/bvhd and build/bvhd-server, the daemon it runs (optimised)
 #   make test     build everything with AddressSanitizer + UBSan and run every test
 #   make bench    build optimised benchmarks and run them on the shared clips
-#   make tsan     build build/tsan/bvhd under ThreadSanitizer
+#   make tsan     build build/tsan/bvhd and bvhd-server under ThreadSanitizer
 #   make race-test  the race scenario under TSan and ASan (make test runs it too)
 #   make clean    remove build/
-#   make install  install bvhd, its viewer, default config, default clip and
+#   make install  install bvhd, bvhd-server, the viewer, default config, default clip and
 #                 systemd unit (PREFIX, SYSCONFDIR, LOCALSTATEDIR, DESTDIR below)
 #   make uninstall  remove them again (an operator's changed config or clips stay)
 #

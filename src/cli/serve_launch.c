@@ -34,7 +34,7 @@ int cmd_serve_launch(int argc, char **argv)
     char *slash = strrchr(path, '/');
     size_t dir = slash ? (size_t)(slash - path) + 1 : 0;
     memcpy(path + dir, server_name, sizeof server_name);
-    argv[0] = path; /* the server's own name in ps, its usage and its logs */
+    argv[0] = path; /* what ps shows (the messages say "bvhd" as before) */
     execv(path, argv);
     fprintf(stderr, "bvhd: cannot start the server %s: %s (make builds it, and make install "
                     "installs it, beside bvhd)\n", path, strerror(errno));
