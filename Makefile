@@ -97,8 +97,8 @@ $(BUILD)/tsan/%.o: %.c | deps
 # ---- the programs ------------------------------------------------------------
 # bvhd, the command, links jansson and liblo only; `bvhd serve` execs
 # bvhd-server, the daemon, from the same directory (src/cli/serve_launch.c):
-# libmicrohttpd and libwebsockets bring GnuTLS, OpenSSL and fifteen more
-# libraries, whose loading was most of a short `bvhd fk` run.
+# libmicrohttpd, libwebsockets and the 14 libraries they bring (GnuTLS,
+# OpenSSL, ...) took 10 ms to load, a third of a `bvhd fk` of the longest clip.
 SERVE_ONLY_SRC := src/cli/cmd_serve.c src/cli/server_main.c
 BVHD_SRC   := $(CORE_SRC) $(API_SRC) $(filter-out $(SERVE_ONLY_SRC),$(CLI_SRC)) \
               src/server/files.c src/server/vmc.c

@@ -2,11 +2,12 @@
  * directory this program runs from.
  *
  * The daemon is a program of its own so that every other subcommand starts
- * with jansson and liblo alone: libmicrohttpd and libwebsockets bring in
- * GnuTLS, OpenSSL and fifteen more libraries, whose loading and relocation
- * was most of a `bvhd fk` run on a short clip. exec keeps the process, its
- * pid, descriptors and environment (NOTIFY_SOCKET, BVHD_ADMIN_TOKEN), so
- * systemd, docker and scripts that start `bvhd serve` see no difference. */
+ * with jansson and liblo alone: libmicrohttpd, libwebsockets and the 14
+ * libraries they bring in (GnuTLS, OpenSSL, nettle, gmp, p11-kit, ...) took
+ * 10 ms to load and relocate, a third of a `bvhd fk` run of the longest
+ * shared clip. exec keeps the process, its pid, descriptors and environment
+ * (NOTIFY_SOCKET, BVHD_ADMIN_TOKEN), so systemd, docker and scripts that
+ * start `bvhd serve` see no difference. */
 #include <errno.h>
 #include <limits.h>
 #include <stdio.h>
