@@ -16,13 +16,11 @@
 
 #include "cli/cli.h"
 
-enum { LAUNCH_PATH_MAX = 4096 };
-
 int cmd_serve_launch(int argc, char **argv)
 {
     (void)argc;
     static const char server_name[] = "bvhd-server";
-    char path[LAUNCH_PATH_MAX];
+    char path[PATH_MAX];
     /* the running executable, its symbolic links resolved */
     ssize_t n = readlink("/proc/self/exe", path, sizeof path - sizeof server_name - 1);
     if (n <= 0 || (size_t)n >= sizeof path - sizeof server_name - 1) {

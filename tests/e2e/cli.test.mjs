@@ -1,11 +1,11 @@
 // cli.test.mjs - the bvhd command line against real files.
 import { after, test } from 'node:test';
 import assert from 'node:assert/strict';
-import { spawn, spawnSync } from 'node:child_process';
+import { spawnSync } from 'node:child_process';
 import { chmodSync, copyFileSync, mkdirSync, readFileSync, realpathSync, writeFileSync } from 'node:fs';
 import path from 'node:path';
-import { bvhdBin, runBvhd, runJson, sharedCorpus, tempDir, tinyBvh, projectRoot } from './helpers.mjs';
-import { runServeExpectingFailure, stopAll } from './server.mjs';
+import { bvhdBin, neededLibraries, runBvhd, runJson, sharedCorpus, tempDir, tinyBvh, projectRoot } from './helpers.mjs';
+import { runServeExpectingFailure, startServer, stopAll } from './server.mjs';
 
 const corpus = sharedCorpus();
 const shared = (name) => path.join(corpus.dir, name);
@@ -284,13 +284,8 @@ test('serve: every config file error names the file, line and column of the key 
 // OpenSSL, ...), the daemon runs in the same process, and without the
 // daemon beside it the command says so.
 test('serve: bvhd execs bvhd-server beside it; bvhd itself links no server library', async () => {
-  const needed = (file) => {
-    const r = spawnSync('readelf', ['-d', file], { encoding: 'utf8' }); // binutils: beside gcc
-    assert.equal(r.status, 0, `readelf -d ${file}: ${r.error || r.stderr}`);
-    return [...r.stdout.matchAll(/\(NEEDED\)\s+Shared library: \[([^\]]+)\]/g)].map((m) => m[1]);
-  };
   const server = path.join(path.dirname(bvhdBin), 'bvhd-server');
-  const cli = needed(bvhdBin), daemon = needed(server);
+  const cli = neededLibraries(bvhdBin), daemon = neededLibraries(server);
   assert.ok(cli.some((s) => s.startsWith('libjansson')), `bvhd NEEDED: ${cli}`);
   for (const heavy of ['libmicrohttpd', 'libwebsockets', 'libgnutls', 'libssl', 'libcrypto']) {
     assert.ok(!cli.some((s) => s.startsWith(heavy)), `bvhd needs ${heavy}: ${cli}`);
@@ -301,27 +296,11 @@ test('serve: bvhd execs bvhd-server beside it; bvhd itself links no server libra
   // the same process: the pid bvhd was started as runs bvhd-server
   const root = tempDir('bvhd-cli-exec-');
   mkdirSync(path.join(root, 'clips'));
-  const child = spawn(bvhdBin, ['serve', '--clips', 'clips', '--port', '0', '--ws-port', '0'],
-    { cwd: root, stdio: ['ignore', 'ignore', 'pipe'] });
-  try {
-    let log = '';
-    child.stderr.setEncoding('utf8');
-    await new Promise((resolve, reject) => {
-      const timer = setTimeout(() => reject(new Error(`no listening line in 15 s:\n${log}`)), 15000);
-      child.stderr.on('data', (chunk) => {
-        log += chunk;
-        if (/listening on http:/.test(log)) { clearTimeout(timer); resolve(); }
-      });
-      child.once('exit', (code) => { clearTimeout(timer); reject(new Error(`exited ${code}:\n${log}`)); });
-    });
-    assert.equal(realpathSync(`/proc/${child.pid}/exe`), realpathSync(server));
-    assert.match(readFileSync(`/proc/${child.pid}/cmdline`, 'utf8').split('\0')[0], /\/bvhd-server$/);
-    child.kill('SIGTERM');
-    const code = await new Promise((resolve) => child.once('exit', resolve));
-    assert.equal(code, 0, log);
-  } finally {
-    if (child.exitCode === null) child.kill('SIGKILL');
-  }
+  const daemonProcess = await startServer({ args: ['--clips', 'clips', '--port', '0', '--ws-port', '0'], cwd: root });
+  assert.equal(realpathSync(`/proc/${daemonProcess.child.pid}/exe`), realpathSync(server));
+  assert.match(readFileSync(`/proc/${daemonProcess.child.pid}/cmdline`, 'utf8').split('\0')[0], /\/bvhd-server$/);
+  const stopped = await daemonProcess.stop();
+  assert.equal(stopped.code, 0, stopped.log);
   // a bvhd copied away from its daemon
   const alone = tempDir('bvhd-cli-alone-');
   copyFileSync(bvhdBin, path.join(alone, 'bvhd'));

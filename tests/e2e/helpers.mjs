@@ -36,6 +36,15 @@ export function findProgram(name) {
   return null;
 }
 
+// The shared libraries an ELF file names (readelf -d's NEEDED entries, from
+// binutils, which comes with the compiler).
+export function neededLibraries(file) {
+  const result = spawnSync('readelf', ['-d', file], { encoding: 'utf8' });
+  if (result.error) throw result.error;
+  if (result.status !== 0) throw new Error(`readelf -d ${file}: ${result.stderr}`);
+  return [...result.stdout.matchAll(/\(NEEDED\)\s+Shared library: \[([^\]]+)\]/g)].map((m) => m[1]);
+}
+
 // The shared motion-capture corpus, or null (with the reason) when absent.
 // Under CI=true its absence is an error, never a skip.
 export function sharedCorpus() {

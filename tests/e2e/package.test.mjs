@@ -17,7 +17,7 @@ import assert from 'node:assert/strict';
 import { spawn, spawnSync } from 'node:child_process';
 import { existsSync, readFileSync, readdirSync, rmSync, statSync, writeFileSync } from 'node:fs';
 import path from 'node:path';
-import { projectRoot, tempDir } from './helpers.mjs';
+import { neededLibraries, projectRoot, tempDir } from './helpers.mjs';
 
 const inCi = process.env.CI === 'true';
 const temps = [];
@@ -211,8 +211,7 @@ describe('Dockerfile', () => {
     const sonames = [], binaryOf = new Map();
     for (const name of ['bvhd', 'bvhd-server']) {
       const binary = path.join(installed.dest, 'usr/local/bin', name);
-      const dynamic = run('readelf', ['-d', binary]).stdout;
-      for (const [, soname] of dynamic.matchAll(/\(NEEDED\)\s+Shared library: \[([^\]]+)\]/g)) {
+      for (const soname of neededLibraries(binary)) {
         if (binaryOf.has(soname)) continue;
         sonames.push(soname);
         binaryOf.set(soname, binary);
