@@ -13,7 +13,7 @@
 
 FROM debian:bookworm-slim AS build
 RUN apt-get update && apt-get install -y --no-install-recommends \
-        build-essential pkg-config libmicrohttpd-dev libjansson-dev libwebsockets-dev liblo-dev \
+        build-essential pkg-config libmicrohttpd-dev libjansson-dev libwebsockets-dev liblo-dev liburing-dev \
         libcmocka-dev \
     && rm -rf /var/lib/apt/lists/*
 WORKDIR /src
@@ -32,7 +32,7 @@ RUN make install PREFIX=/usr/local SYSCONFDIR=/etc LOCALSTATEDIR=/var DESTDIR=/o
 
 FROM debian:bookworm-slim
 RUN apt-get update && apt-get install -y --no-install-recommends \
-        libmicrohttpd12 libjansson4 libwebsockets17 liblo7 curl \
+        libmicrohttpd12 libjansson4 libwebsockets17 liblo7 liburing2 curl \
     && rm -rf /var/lib/apt/lists/*
 RUN groupadd --system --gid 999 bvhd \
     && useradd --system --uid 999 --gid bvhd --home-dir /var/lib/bvhd --no-create-home \

@@ -18,7 +18,7 @@ CC      ?= cc
 BUILD   := build
 # make V=1 shows the full compiler lines
 Q       := $(if $(V),,@)
-PKGS    := libmicrohttpd jansson libwebsockets liblo
+PKGS    := libmicrohttpd jansson libwebsockets liblo liburing
 
 WARN    := -std=c11 -D_POSIX_C_SOURCE=200809L -D_DEFAULT_SOURCE -Wall -Wextra -Werror
 OPT     := -O2 -g

@@ -22,7 +22,8 @@
 # BENCH_STREAM_ENGINE (C client: raw, plain sockets and epoll; or lws),
 # BENCH_STREAM_CLIENT (c or node), BENCH_STREAM_BUDGET (node: s, 75),
 # BENCH_STREAM_WS_THREADS (the daemon's ws_threads; unset: its default, one
-# service thread per online core).
+# service thread per online core), BENCH_STREAM_IO_URING (true or false: the
+# daemon's ws_io_uring; unset: its default, true).
 # About 40-80 s with the defaults.
 #
 # Needs curl; the Node client needs node and the npm package ws (npm ci).
@@ -71,6 +72,10 @@ ws_threads_line=
 if [ -n "${BENCH_STREAM_WS_THREADS:-}" ]; then
     case $BENCH_STREAM_WS_THREADS in *[!0-9]*) die "BENCH_STREAM_WS_THREADS is not a number" ;; esac
     ws_threads_line=$'\n  "ws_threads": '"$BENCH_STREAM_WS_THREADS,"
+fi
+if [ -n "${BENCH_STREAM_IO_URING:-}" ]; then
+    case $BENCH_STREAM_IO_URING in true|false) ;; *) die "BENCH_STREAM_IO_URING is true or false" ;; esac
+    ws_threads_line="$ws_threads_line"$'\n  "ws_io_uring": '"$BENCH_STREAM_IO_URING,"
 fi
 cat >"$tmp/bvhd.json" <<JSON
 {

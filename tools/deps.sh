@@ -2,7 +2,7 @@
 # deps.sh - check what bvhd needs on this machine; install what is missing.
 #
 # Usage: tools/deps.sh          what `make` and `make run` need: a C compiler,
-#                               pkg-config and the four -dev libraries
+#                               pkg-config and the five -dev libraries
 #        tools/deps.sh test     all of that, plus what `make test` needs:
 #                               cmocka, oscdump (liblo-tools), node and npm,
 #                               the npm packages of package-lock.json,
@@ -52,6 +52,7 @@ need_pc libmicrohttpd libmicrohttpd-dev
 need_pc jansson libjansson-dev
 need_pc libwebsockets libwebsockets-dev
 need_pc liblo liblo-dev
+need_pc liburing liburing-dev
 
 # ---- the tests ------------------------------------------------------------
 if [ "$group" = test ]; then

@@ -247,3 +247,19 @@ size_t wire_bvhs(int version, const wire_stream_head *head, const wire_pose *pos
         put_f32s(buf + length, head->ik_trace, traced);
     return length + traced * 4;
 }
+
+size_t wire_ws_header(size_t payload_length, bool binary, unsigned char *buf, size_t capacity)
+{
+    size_t length = payload_length < 126 ? 2 : payload_length <= 0xffff ? 4 : 10;
+    if (length > capacity)
+        return length;
+    buf[0] = (unsigned char)(0x80 | (binary ? 0x2 : 0x1)); /* FIN, opcode */
+    if (length == 2) {
+        buf[1] = (unsigned char)payload_length;
+    } else {
+        buf[1] = length == 4 ? 126 : 127;
+        for (size_t k = 2; k < length; k++) /* big-endian: the most significant first */
+            buf[k] = (unsigned char)((uint64_t)payload_length >> (8 * (length - 1 - k)));
+    }
+    return length;
+}

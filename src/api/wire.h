@@ -2,8 +2,9 @@
  *
  * One place for the bytes bvhd puts on the wire: the FRAME JSON object, the
  * stream's JSON frame message, the HTTP binary frames ("BVHF"), the
- * stream's binary frame ("BVHS", versions 1 and 2) and the raw float32
- * dump of `bvhd fk --format f32`. docs/API.md and docs/STREAM.md describe
+ * stream's binary frame ("BVHS", versions 1 and 2), the raw float32
+ * dump of `bvhd fk --format f32`, and the header of a WebSocket frame the
+ * stream writes without libwebsockets' lws_write (server/stream.c). docs/API.md and docs/STREAM.md describe
  * them for clients.
  *
  * Every writer follows one contract, like snprintf without the NUL:
@@ -118,5 +119,13 @@ size_t wire_bvhf(const bvh_clip *clip, const double *positions, int from, int st
 size_t wire_bvhs_size(int version, size_t joints);
 size_t wire_bvhs(int version, const wire_stream_head *head, const wire_pose *pose,
                  unsigned char *buf, size_t capacity);
+
+/* The header of one unfragmented, unmasked WebSocket frame from a server
+ * (RFC 6455, section 5.2) carrying `payload_length` bytes of a text
+ * message, or of a binary one when `binary`: FIN and the opcode (0x1 text,
+ * 0x2 binary), then the length in the fewest bytes the RFC allows (7 bits;
+ * 126 and 16 bits big-endian; 127 and 64 bits big-endian). 2, 4 or 10
+ * bytes; the message's bytes follow it. */
+size_t wire_ws_header(size_t payload_length, bool binary, unsigned char *buf, size_t capacity);
 
 #endif

@@ -91,6 +91,10 @@ static const config_key keys[] = {
      "WebSocket: service threads sending the streams, each with its own connections, timer "
      "and stream_cache_mb / ws_threads of the frame cache (0 = one per online core; 1 = one "
      "thread for every connection)"},
+    {"ws_io_uring", KEY_BOOL, FIELD(ws_io_uring), "true", 0, 0,
+     "WebSocket: send each thread's batch of frames in one io_uring system call instead of "
+     "one send() per frame; false, or a kernel or seccomp profile without io_uring, sends "
+     "them one by one through libwebsockets"},
     {"ws_max_message_bytes", KEY_LONG, FIELD(ws_max_message_bytes), "65536", 64, 1L << 24,
      "WebSocket: largest client message (closed with 1008 beyond)"},
     {"ws_idle_timeout_s", KEY_INT, FIELD(ws_idle_timeout_s), "120", 1, 86400,

@@ -41,6 +41,7 @@ typedef struct {
     char cors_origins[CONFIG_MAX_ORIGINS][256]; /* allowed Origin values; none = CORS off */
     int ws_max_clients;            /* WebSocket: simultaneous clients */
     int ws_threads;                /* WebSocket: service threads; 0 = one per online core */
+    bool ws_io_uring;              /* WebSocket: batches of frames through io_uring when it can */
     long ws_max_message_bytes;     /* WebSocket: largest client message */
     int ws_idle_timeout_s;         /* WebSocket: close after this long without traffic */
     int ws_max_messages_per_s;     /* WebSocket: client message rate limit */

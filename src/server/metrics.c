@@ -151,6 +151,14 @@ char *metrics_render(metrics *m)
              "took them.\n# TYPE bvhd_websocket_frames_dropped_total counter\n"
              "bvhd_websocket_frames_dropped_total %lu\n",
          atomic_load_explicit(&m->ws_frames_dropped, memory_order_relaxed));
+    emit(&t, "# HELP bvhd_websocket_io_uring_threads Stream threads that send each batch of "
+             "frames in one io_uring system call (the others send each frame by itself).\n"
+             "# TYPE bvhd_websocket_io_uring_threads gauge\nbvhd_websocket_io_uring_threads %ld\n",
+         atomic_load_explicit(&m->ws_ring_threads, memory_order_relaxed));
+    emit(&t, "# HELP bvhd_websocket_short_sends_total Batched frames a client's socket took only "
+             "part of (libwebsockets writes the rest before anything else).\n"
+             "# TYPE bvhd_websocket_short_sends_total counter\nbvhd_websocket_short_sends_total %lu\n",
+         atomic_load_explicit(&m->ws_short_sends, memory_order_relaxed));
     emit(&t, "# HELP bvhd_http_kept_responses Frame responses kept for reuse (at most 512; "
              "a frame's is kept from its second request on).\n"
              "# TYPE bvhd_http_kept_responses gauge\nbvhd_http_kept_responses %ld\n",

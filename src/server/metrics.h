@@ -28,6 +28,8 @@ typedef struct {
     atomic_long ws_clients;
     atomic_ulong ws_frames_sent;
     atomic_ulong ws_frames_dropped;
+    atomic_long ws_ring_threads;     /* stream threads sending through io_uring (sendring.h) */
+    atomic_ulong ws_short_sends;     /* batched frames a socket took only part of */
     atomic_long http_kept_responses; /* frame responses kept for reuse (http_reply.h) */
 } metrics;
 

@@ -8,7 +8,12 @@
  * written before it, and its place in the schedule: one timer per thread
  * serves every connection from a heap ordered by due time, and a frame due
  * in a batch is written at once when nothing waits before it (no round trip
- * through poll). Who may connect at all is admission.c's.
+ * through poll). Who may connect at all is admission.c's. A thread with a
+ * send ring (sendring.h, config ws_io_uring) writes a batch's frames in
+ * one system call: each frame whole, its WebSocket header put in the
+ * frame's headroom (wire_ws_header); what a full socket does not take goes
+ * to libwebsockets' own output buffer, which it writes before anything
+ * else on that connection.
  *
  * Threads (config ws_threads): one libwebsockets context per service
  * thread, each with its own connections, schedule, timer and grid cache,
@@ -46,12 +51,14 @@
 #include <time.h>
 #include <unistd.h>
 
+#include "api/wire.h"
 #include "server/admission.h"
 #include "server/clients.h"
 #include "server/grid.h"
 #include "server/listen.h"
 #include "server/outbox.h"
 #include "server/schedule.h"
+#include "server/sendring.h"
 #include "server/session.h"
 #include "server/vmc.h"
 
@@ -65,6 +72,10 @@ static const double HOUSEKEEPING_S = 0.1, HOUSEKEEPING_IDLE_S = 5.0;
 enum { ACCEPTS_PER_WAKE = 64 };
 
 _Static_assert(LWS_PRE <= GRID_HEADROOM, "grid frames keep room for the WebSocket header");
+/* a server frame's header is at most 10 bytes (wire_ws_header) */
+_Static_assert(GRID_HEADROOM >= 10, "grid frames keep room for a header of wire_ws_header");
+/* sends a thread's ring holds between two system calls */
+enum { RING_ENTRIES = 1024 };
 
 static double clock_s(clockid_t id)
 {
@@ -86,6 +97,15 @@ typedef struct {
     int fd;
     admission_ticket *ticket;
 } handoff;
+
+struct connection;
+
+/* A frame in a thread's send ring: the frame is retained until its result. */
+typedef struct {
+    struct connection *c;
+    grid_frame *frame;
+    size_t length;                 /* header and message */
+} ring_send;
 
 /* One service thread: its libwebsockets context and what its connections
  * share, touched by that thread only (but load and the queue). */
@@ -111,6 +131,8 @@ typedef struct worker {
     handoff *queue;
     size_t queued, queue_capacity;
     bool listen_paused;            /* [0]: accept failed (out of descriptors): retry later */
+    sendring *ring;                /* a batch's frames in one system call; NULL: one by one */
+    ring_send *ring_sends;         /* [RING_ENTRIES], by their place in the ring */
     double listen_retry, accept_warned;
 } worker;
 
@@ -127,6 +149,7 @@ typedef struct connection {
     outbox control;               /* control messages, written before the frame */
     grid_frame *after_frame;      /* sent once the waiting frame is written ("end") */
     bool not_reading;             /* the control ring overflowed: close */
+    bool in_ring;                 /* a frame of it is in its thread's send ring */
 
     char *rx;                     /* a message arriving in fragments */
     size_t rx_length;
@@ -212,6 +235,62 @@ static void count_sent(connection *c)
     atomic_fetch_add_explicit(&c->owner->owner->stats->ws_frames_sent, 1, memory_order_relaxed);
 }
 
+/* The result of a frame's send from the ring (sendring_done): what the
+ * socket did not take (all of it at -EAGAIN) goes to libwebsockets' output
+ * buffer as it is, already framed, which it writes before anything else;
+ * a socket that failed is closed in its next WRITEABLE. */
+static void ring_done(void *tag, long result, void *context)
+{
+    (void)context;
+    ring_send *s = tag;
+    connection *c = s->c;
+    c->in_ring = false;
+    if (result == (long)s->length) {
+        grid_frame_release(s->frame);
+        return;
+    }
+    if (result >= 0 || result == -EAGAIN) {
+        size_t taken = result > 0 ? (size_t)result : 0, rest = s->length - taken;
+        atomic_fetch_add_explicit(&c->owner->owner->stats->ws_short_sends, 1, memory_order_relaxed);
+        unsigned char *start = s->frame->bytes + s->frame->length - s->length;
+        /* LWS_WRITE_RAW: no framing, and nothing written before the bytes */
+        if (lws_write(c->wsi, start + taken, rest, LWS_WRITE_RAW) < (int)rest) {
+            c->not_reading = true;
+            want_writable(c);
+        }
+    } else {
+        c->not_reading = true;
+        want_writable(c);
+    }
+    grid_frame_release(s->frame);
+}
+
+/* Send every frame in w's ring and settle each one's connection. */
+static void ring_flush(worker *w)
+{
+    if (w->ring)
+        sendring_flush(w->ring, ring_done, NULL);
+}
+
+/* Put a frame in w's ring (the ring is sent when full, and at the end of
+ * the batch): its header goes in its headroom, the same bytes for every
+ * connection that sends it. false when it could not be queued. */
+static bool ring_queue(connection *c, grid_frame *frame)
+{
+    worker *w = c->owner;
+    if (sendring_queued(w->ring) == RING_ENTRIES)
+        ring_flush(w);
+    size_t header = wire_ws_header(frame->length, frame->binary, NULL, 0);
+    wire_ws_header(frame->length, frame->binary, frame->bytes - header, header);
+    ring_send *s = &w->ring_sends[sendring_queued(w->ring)];
+    *s = (ring_send){c, frame, header + frame->length};
+    if (!sendring_add(w->ring, lws_get_socket_fd(c->wsi), frame->bytes - header, s->length, s))
+        return false;
+    grid_frame_retain(frame);
+    c->in_ring = true;
+    return true;
+}
+
 static void io_send_frame(void *cls, grid_frame *frame)
 {
     connection *c = cls;
@@ -219,11 +298,13 @@ static void io_send_frame(void *cls, grid_frame *frame)
      * waited for it ("end") goes first */
     drop_pending(c);
     release_after_frame(c);
-    if (c->owner->in_batch && c->control.count == 0 && !c->not_reading &&
+    if (c->owner->in_batch && c->control.count == 0 && !c->not_reading && !c->in_ring &&
         !lws_partial_buffered(c->wsi)) {
         /* nothing waits before it: write now (libwebsockets keeps what the
          * socket does not take, and then this branch waits for it) */
         count_sent(c); /* before the write: the client may read it before we return */
+        if (c->owner->ring && ring_queue(c, frame))
+            return;
         int n = lws_write(c->wsi, frame->bytes, frame->length,
                           frame->binary ? LWS_WRITE_BINARY : LWS_WRITE_TEXT);
         if (n < (int)frame->length) {
@@ -298,6 +379,7 @@ static void run_batch(worker *st, double now)
         connection *c = lws_container_of(items[i], connection, due);
         session_on_timer(&c->protocol, now, realtime);
     }
+    ring_flush(st);
     st->in_batch = false;
 }
 
@@ -754,6 +836,30 @@ static void log_library(int level, const char *line)
     fprintf(stderr, "bvhd: libwebsockets: %s", line);
 }
 
+/* Give w a send ring where the kernel allows io_uring; where it does not,
+ * say so once (`say`) and leave w sending frame by frame. false only when
+ * out of memory. */
+static bool start_ring(worker *w, bool say)
+{
+    bvhd_error err = {0};
+    int rc = sendring_new(RING_ENTRIES, &w->ring, &err);
+    if (rc == BVHD_E_NOMEM)
+        return false;
+    if (rc != 0) {
+        if (say)
+            fprintf(stderr, "bvhd: streams: %s; each frame is sent by itself (ws_io_uring)\n",
+                    err.message);
+        return true;
+    }
+    if ((w->ring_sends = calloc(RING_ENTRIES, sizeof *w->ring_sends)) == NULL) {
+        sendring_free(w->ring);
+        w->ring = NULL;
+        return false;
+    }
+    atomic_fetch_add(&w->owner->stats->ws_ring_threads, 1);
+    return true;
+}
+
 /* The service threads of cfg: ws_threads, 0 = one per online core. */
 static int thread_count(const config *cfg)
 {
@@ -787,6 +893,11 @@ static void workers_free(stream *st)
             close(w->epoll_fd);
         if (w->wake_fd >= 0)
             close(w->wake_fd);
+        if (w->ring) { /* empty: every batch sends its ring before it ends */
+            sendring_free(w->ring);
+            atomic_fetch_sub(&st->stats->ws_ring_threads, 1);
+        }
+        free(w->ring_sends);
         grid_cache_free(w->grids);
         schedule_fini(&w->due);
         pthread_mutex_destroy(&w->lock);
@@ -822,6 +933,10 @@ int stream_start(const config *cfg, store *clips, metrics *stats, stream **strea
     for (int k = 0; k < count; k++) {
         worker *w = &workers[k];
         if ((w->grids = grid_cache_new(cache_bytes, cfg->json_precision)) == NULL) {
+            rc = bvhd_error_set(err, BVHD_E_NOMEM, 0, 0, "out of memory");
+            goto fail;
+        }
+        if (cfg->ws_io_uring && !start_ring(w, k == 0)) {
             rc = bvhd_error_set(err, BVHD_E_NOMEM, 0, 0, "out of memory");
             goto fail;
         }

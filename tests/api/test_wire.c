@@ -655,6 +655,42 @@ static void test_bvhs_refuses_other_versions(void **state)
     assert_int_equal(wire_bvhs(1, &head, &pose, buf, sizeof buf), 32 + 3 * 12);
 }
 
+/* RFC 6455, section 5.7's unmasked examples, and the length boundaries of
+ * section 5.2 (7 bits up to 125; 126 and 16 bits up to 65535; 127 and 64
+ * bits beyond). */
+static void test_ws_header_is_rfc_6455s(void **state)
+{
+    (void)state;
+    unsigned char buf[10];
+    static const unsigned char hello[] = {0x81, 0x05};
+    assert_int_equal(wire_ws_header(5, false, buf, sizeof buf), 2);
+    assert_memory_equal(buf, hello, sizeof hello);
+    static const unsigned char binary_256[] = {0x82, 0x7e, 0x01, 0x00};
+    assert_int_equal(wire_ws_header(256, true, buf, sizeof buf), 4);
+    assert_memory_equal(buf, binary_256, sizeof binary_256);
+    static const unsigned char binary_64k[] = {0x82, 0x7f, 0, 0, 0, 0, 0, 0x01, 0x00, 0x00};
+    assert_int_equal(wire_ws_header(65536, true, buf, sizeof buf), 10);
+    assert_memory_equal(buf, binary_64k, sizeof binary_64k);
+    static const unsigned char text_125[] = {0x81, 0x7d};
+    assert_int_equal(wire_ws_header(125, false, buf, sizeof buf), 2);
+    assert_memory_equal(buf, text_125, sizeof text_125);
+    static const unsigned char text_126[] = {0x81, 0x7e, 0x00, 0x7e};
+    assert_int_equal(wire_ws_header(126, false, buf, sizeof buf), 4);
+    assert_memory_equal(buf, text_126, sizeof text_126);
+    static const unsigned char text_65535[] = {0x81, 0x7e, 0xff, 0xff};
+    assert_int_equal(wire_ws_header(65535, false, buf, sizeof buf), 4);
+    assert_memory_equal(buf, text_65535, sizeof text_65535);
+    static const unsigned char text_big[] = {0x81, 0x7f, 0, 0, 0, 0x01, 0x23, 0x45, 0x67, 0x89};
+    assert_int_equal(wire_ws_header(0x123456789, false, buf, sizeof buf), 10);
+    assert_memory_equal(buf, text_big, sizeof text_big);
+    /* too small: measured, nothing written */
+    memset(buf, 0xaa, sizeof buf);
+    assert_int_equal(wire_ws_header(300, true, buf, 3), 4);
+    assert_int_equal(wire_ws_header(300, true, NULL, 0), 4);
+    for (size_t k = 0; k < sizeof buf; k++)
+        assert_int_equal(buf[k], 0xaa);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -671,6 +707,7 @@ int main(void)
         cmocka_unit_test(test_bvhs_version_1_is_todays_header),
         cmocka_unit_test(test_stream_ik_trace_json_and_binary),
         cmocka_unit_test(test_bvhs_refuses_other_versions),
+        cmocka_unit_test(test_ws_header_is_rfc_6455s),
     };
     return cmocka_run_group_tests(tests, setup, teardown);
 }

@@ -287,10 +287,10 @@ test('serve: bvhd execs bvhd-server beside it; bvhd itself links no server libra
   const server = path.join(path.dirname(bvhdBin), 'bvhd-server');
   const cli = neededLibraries(bvhdBin), daemon = neededLibraries(server);
   assert.ok(cli.some((s) => s.startsWith('libjansson')), `bvhd NEEDED: ${cli}`);
-  for (const heavy of ['libmicrohttpd', 'libwebsockets', 'libgnutls', 'libssl', 'libcrypto']) {
+  for (const heavy of ['libmicrohttpd', 'libwebsockets', 'liburing', 'libgnutls', 'libssl', 'libcrypto']) {
     assert.ok(!cli.some((s) => s.startsWith(heavy)), `bvhd needs ${heavy}: ${cli}`);
   }
-  for (const lib of ['libmicrohttpd', 'libwebsockets']) {
+  for (const lib of ['libmicrohttpd', 'libwebsockets', 'liburing']) {
     assert.ok(daemon.some((s) => s.startsWith(lib)), `bvhd-server NEEDED: ${daemon}`);
   }
   // the same process: the pid bvhd was started as runs bvhd-server

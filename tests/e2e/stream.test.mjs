@@ -196,6 +196,19 @@ describe('stream: one daemon over walk.bvh (and a wide clip)', () => {
     removeTempDirs();
   });
 
+  test('every stream thread sends its batches through io_uring, where the kernel allows it', async (t) => {
+    const text = await getMetrics(server);
+    const threads = metric(text, 'bvhd_websocket_io_uring_threads');
+    const refused = /bvhd: streams: io_uring is not available: ([^;]*);/.exec(server.log());
+    if (refused) {
+      assert.equal(threads, 0);
+      t.skip(`this kernel refuses io_uring (${refused[1]}): frames are sent one by one`);
+      return;
+    }
+    assert.equal(threads, Math.min(os.cpus().length, 64), 'threads sending through io_uring (ws_threads 0: one per core)');
+    assert.match(text, /^# TYPE bvhd_websocket_short_sends_total counter$/m);
+  });
+
   test('hello: the first message names the server, protocol and clips; /stream-info agrees', async () => {
     const info = await getJson(server, '/stream-info');
     assert.deepEqual(info, { port: server.wsPort, path: '/stream', protocol: 'bvhd.v1', url: null });
@@ -933,8 +946,16 @@ describe('stream: one daemon over walk.bvh (and a wide clip)', () => {
     assert.ok(sentLate <= 36, `${sentLate} frames written to a client that reads nothing (of 360 due)`);
     assert.ok(droppedLate >= 240, `${droppedLate} frames dropped in 1.5 s at 240 fps`);
     assert.ok(late.sent + late.dropped >= 600, `sent ${late.sent} + dropped ${late.dropped} after 3 s at 240 fps`);
-    const total = metric(await getMetrics(server), 'bvhd_websocket_frames_dropped_total');
+    const text = await getMetrics(server);
+    const total = metric(text, 'bvhd_websocket_frames_dropped_total');
     assert.ok(total >= late.dropped);
+    // frames sent from the io_uring ring that the full socket took part of,
+    // or none of: their rest went to libwebsockets' buffer, and what the
+    // client reads next (below) is still whole WebSocket frames
+    if (metric(text, 'bvhd_websocket_io_uring_threads') > 0) {
+      assert.ok(metric(text, 'bvhd_websocket_short_sends_total') >= 1,
+        'no short send counted for a client whose socket filled');
+    }
     // reading again: the backlog is what the socket held, then live frames
     const mark = slow.messages.length;
     slow.ws._socket.resume();
@@ -1185,6 +1206,80 @@ describe('stream: without epoll_pwait2 (a kernel before 5.11, an older seccomp p
     const onTime = frames.filter((f) => Math.abs((f.at - reply.at) / 1000 - f.t) < FRAME_S).length;
     assert.ok(onTime >= frames.length * 0.9, `${onTime} of ${frames.length} frames within one frame time of schedule`);
     await stopCleanly(server);
+  });
+});
+
+describe('stream: without io_uring (ws_io_uring false, or a kernel that refuses it)', () => {
+  // Frames go out one send() each through libwebsockets. A preloaded shim
+  // refuses io_uring_queue_init (EPERM, as Docker's default seccomp profile
+  // and systemd's @system-service do); the release build runs it (a
+  // sanitizer runtime must come first in the preload order).
+  const releaseBin = process.env.BVHD_RELEASE_BIN || path.join(projectRoot, 'build', 'bvhd');
+  let refused, off;
+  before(async () => {
+    const dir = mkdtempSync(path.join(os.tmpdir(), 'bvhd-no-uring-'));
+    tempDirs.push(dir);
+    writeFileSync(path.join(dir, 'no_uring.c'), [
+      '#include <errno.h>',
+      'struct io_uring;',
+      'int io_uring_queue_init(unsigned entries, struct io_uring *ring, unsigned flags)',
+      '{',
+      '    (void)entries; (void)ring; (void)flags;',
+      '    return -EPERM;',
+      '}',
+      '',
+    ].join('\n'));
+    execFileSync('cc', ['-shared', '-fPIC', '-o', path.join(dir, 'no_uring.so'), path.join(dir, 'no_uring.c')]);
+    refused = await startStreamDaemon({ prefix: 'bvhd-stream-', tempDirs, bin: releaseBin,
+      env: { LD_PRELOAD: path.join(dir, 'no_uring.so') }, extraClips: { wide: wideBvh() } });
+    off = await startDaemon({ config: { ws_io_uring: false } });
+  });
+  after(async () => {
+    closeAllClients();
+    await stopAll();
+    removeTempDirs();
+  });
+
+  test('refused by the kernel: said once at start, and frames go out one by one on schedule', async () => {
+    await refused.waitForLog(/bvhd: streams: io_uring is not available/);
+    const log = refused.log();
+    assert.match(log, /bvhd: streams: io_uring is not available: Operation not permitted; each frame is sent by itself \(ws_io_uring\)\n/);
+    assert.equal(log.match(/io_uring is not available/g).length, 1, log);
+    assert.equal(metric(await getMetrics(refused), 'bvhd_websocket_io_uring_threads'), 0);
+    const client = await StreamClient.open(refused.wsPort);
+    const reply = await client.subscribe({ clip: 'walk' });
+    await sleep(2300);
+    const frames = framesIn(client.messages.filter(isFrame), reply.at, 2000);
+    assert.ok(Math.abs(frames.length - 60) <= 3, `${frames.length} frames in 2 s, want 60 ± 3`);
+    // a client that stops reading and reads again gets whole frames (the
+    // partial writes are libwebsockets' own here)
+    const slow = await StreamClient.open(refused.wsPort);
+    await slow.subscribe({ clip: 'wide', fps: 240, speed: 0 });
+    slow.ws._socket.pause();
+    await sleep(1500);
+    const mark = slow.messages.length;
+    slow.ws._socket.resume();
+    await slow.next(isFrame, { from: mark, timeoutMs: 3000 });
+    const resumedAt = performance.now();
+    await sleep(800);
+    assert.ok(slow.messages.slice(mark).some((m) => isFrame(m) && m.at > resumedAt + 300),
+      'the slow client gets fresh frames once it reads again');
+    assert.equal(metric(await getMetrics(refused), 'bvhd_websocket_short_sends_total'), 0);
+    slow.close();
+    client.close();
+    await stopCleanly(refused);
+  });
+
+  test('ws_io_uring false: no ring, nothing said, frames on schedule', async () => {
+    assert.doesNotMatch(off.log(), /io_uring/);
+    assert.equal(metric(await getMetrics(off), 'bvhd_websocket_io_uring_threads'), 0);
+    const client = await StreamClient.open(off.wsPort);
+    const reply = await client.subscribe({ clip: 'walk', format: 'binary' });
+    await sleep(2300);
+    const frames = framesIn(client.messages.filter(isFrame), reply.at, 2000);
+    assert.ok(Math.abs(frames.length - 60) <= 3, `${frames.length} frames in 2 s, want 60 ± 3`);
+    client.close();
+    await stopCleanly(off);
   });
 });
 

@@ -1,0 +1,106 @@
+/* sendring.c - a batch of socket sends in one system call, on liburing. */
+#include "server/sendring.h"
+
+#include <errno.h>
+#include <liburing.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/socket.h>
+
+struct sendring {
+    struct io_uring ring;
+    unsigned entries;
+    size_t queued;
+    void **tags;                   /* [entries]: the tag of each queued send, by its index */
+};
+
+int sendring_new(unsigned entries, sendring **ring_out, bvhd_error *err)
+{
+    *ring_out = NULL;
+    if (entries < 1 || entries > 4096)
+        return bvhd_error_set(err, BVHD_E_ARGUMENT, 0, 0, "a send ring holds 1 .. 4096 sends");
+    sendring *r = calloc(1, sizeof *r);
+    void **tags = calloc(entries, sizeof *tags);
+    if (r == NULL || tags == NULL) {
+        free(r);
+        free(tags);
+        return bvhd_error_set(err, BVHD_E_NOMEM, 0, 0, "out of memory");
+    }
+    /* the completion queue holds twice the submission queue by default,
+     * so a flush of `entries` sends never overflows it */
+    int rc = io_uring_queue_init(entries, &r->ring, 0);
+    if (rc < 0) {
+        free(r);
+        free(tags);
+        return bvhd_error_set(err, BVHD_E_IO, 0, 0, "io_uring is not available: %s",
+                              strerror(-rc));
+    }
+    r->entries = entries;
+    r->tags = tags;
+    *ring_out = r;
+    return 0;
+}
+
+void sendring_free(sendring *r)
+{
+    if (r == NULL)
+        return;
+    io_uring_queue_exit(&r->ring);
+    free(r->tags);
+    free(r);
+}
+
+bool sendring_add(sendring *r, int fd, const void *bytes, size_t length, void *tag)
+{
+    if (r->queued == r->entries)
+        return false;
+    struct io_uring_sqe *sqe = io_uring_get_sqe(&r->ring);
+    if (sqe == NULL)
+        return false;
+    size_t index = r->queued++;
+    r->tags[index] = tag;
+    /* MSG_DONTWAIT: the request never waits for room in the socket (io_uring
+     * marks it not to be retried), so it completes inside the submit */
+    io_uring_prep_send(sqe, fd, bytes, length, MSG_DONTWAIT | MSG_NOSIGNAL);
+    io_uring_sqe_set_data64(sqe, index);
+    return true;
+}
+
+size_t sendring_queued(const sendring *r)
+{
+    return r->queued;
+}
+
+void sendring_flush(sendring *r, sendring_done done, void *context)
+{
+    size_t left = r->queued;
+    if (left == 0)
+        return;
+    /* one system call submits them all and returns when each has its
+     * result (every one completes in the submit: see sendring_add) */
+    int rc;
+    do
+        rc = io_uring_submit_and_wait(&r->ring, (unsigned)left);
+    while (rc == -EINTR);
+    if (rc < 0)
+        fprintf(stderr, "bvhd: io_uring_submit_and_wait: %s\n", strerror(-rc));
+    while (left > 0) {
+        struct io_uring_cqe *cqe;
+        if (io_uring_sq_ready(&r->ring) > 0) /* the kernel took only part of them */
+            (void)io_uring_submit(&r->ring);
+        rc = io_uring_wait_cqe(&r->ring, &cqe);
+        if (rc == -EINTR)
+            continue;
+        if (rc < 0) { /* no way to learn the sends' fate: the ring is broken */
+            fprintf(stderr, "bvhd: io_uring_wait_cqe: %s\n", strerror(-rc));
+            abort();
+        }
+        void *tag = r->tags[io_uring_cqe_get_data64(cqe)];
+        long result = cqe->res;
+        io_uring_cqe_seen(&r->ring, cqe);
+        left--;
+        done(tag, result, context);
+    }
+    r->queued = 0;
+}
