@@ -155,8 +155,8 @@ char *metrics_render(metrics *m)
              "frames in one io_uring system call (the others send each frame by itself).\n"
              "# TYPE bvhd_websocket_io_uring_threads gauge\nbvhd_websocket_io_uring_threads %ld\n",
          atomic_load_explicit(&m->ws_ring_threads, memory_order_relaxed));
-    emit(&t, "# HELP bvhd_websocket_short_sends_total Batched frames a client's socket took only "
-             "part of (libwebsockets writes the rest before anything else).\n"
+    emit(&t, "# HELP bvhd_websocket_short_sends_total Batched frames a client's full socket did "
+             "not take whole, or at all (libwebsockets writes the rest before anything else).\n"
              "# TYPE bvhd_websocket_short_sends_total counter\nbvhd_websocket_short_sends_total %lu\n",
          atomic_load_explicit(&m->ws_short_sends, memory_order_relaxed));
     emit(&t, "# HELP bvhd_http_kept_responses Frame responses kept for reuse (at most 512; "

@@ -36,6 +36,19 @@ int sendring_new(unsigned entries, sendring **ring_out, bvhd_error *err)
         return bvhd_error_set(err, BVHD_E_IO, 0, 0, "io_uring is not available: %s",
                               strerror(-rc));
     }
+    /* kernels 5.1 .. 5.5 make a ring but have no IORING_OP_SEND (nor the
+     * probe, which came with it in 5.6): every send would fail */
+    struct io_uring_probe *probe = io_uring_get_probe_ring(&r->ring);
+    bool sends = probe && io_uring_opcode_supported(probe, IORING_OP_SEND);
+    io_uring_free_probe(probe);
+    if (!sends) {
+        io_uring_queue_exit(&r->ring);
+        free(r);
+        free(tags);
+        return bvhd_error_set(err, BVHD_E_IO, 0, 0,
+                              "io_uring is not available: this kernel's io_uring has no send "
+                              "(it came with Linux 5.6)");
+    }
     r->entries = entries;
     r->tags = tags;
     *ring_out = r;
@@ -74,21 +87,36 @@ size_t sendring_queued(const sendring *r)
 
 void sendring_flush(sendring *r, sendring_done done, void *context)
 {
-    size_t left = r->queued;
+    size_t left = r->queued, submitted = 0;
     if (left == 0)
         return;
-    /* one system call submits them all and returns when each has its
-     * result (every one completes in the submit: see sendring_add) */
-    int rc;
+    /* one system call submits them all, and each has its result when it
+     * returns (every send completes in the submit: see sendring_add), so
+     * the waits below find them without another call; a kernel short of
+     * memory may take only part of them, and the rest go in as results
+     * free room */
+    int rc, stalls = 0;
     do
-        rc = io_uring_submit_and_wait(&r->ring, (unsigned)left);
+        rc = io_uring_submit(&r->ring);
     while (rc == -EINTR);
-    if (rc < 0)
-        fprintf(stderr, "bvhd: io_uring_submit_and_wait: %s\n", strerror(-rc));
+    if (rc > 0)
+        submitted += (size_t)rc;
     while (left > 0) {
         struct io_uring_cqe *cqe;
-        if (io_uring_sq_ready(&r->ring) > 0) /* the kernel took only part of them */
-            (void)io_uring_submit(&r->ring);
+        if (submitted < left && io_uring_sq_ready(&r->ring) > 0) {
+            rc = io_uring_submit(&r->ring);
+            if (rc > 0) {
+                submitted += (size_t)rc;
+                stalls = 0;
+            } else if (submitted == 0 && ++stalls > 1000) {
+                /* nothing in flight and nothing taken: a ring that cannot
+                 * send, whose queued sends' fate can never be learnt */
+                fprintf(stderr, "bvhd: io_uring_submit: %s\n", strerror(rc < 0 ? -rc : EIO));
+                abort();
+            }
+            if (submitted == 0)
+                continue;
+        }
         rc = io_uring_wait_cqe(&r->ring, &cqe);
         if (rc == -EINTR)
             continue;
@@ -100,6 +128,7 @@ void sendring_flush(sendring *r, sendring_done done, void *context)
         long result = cqe->res;
         io_uring_cqe_seen(&r->ring, cqe);
         left--;
+        submitted--;
         done(tag, result, context);
     }
     r->queued = 0;

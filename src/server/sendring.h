@@ -11,9 +11,10 @@
  *
  * One thread owns a ring. Nothing here knows WebSocket: the caller queues
  * bytes (server/stream.c queues whole frames, header included) and decides
- * what a short send means. io_uring may be missing (kernels before 5.6, a
- * container's seccomp profile, kernel.io_uring_disabled): sendring_new
- * says so, and the caller writes the way it did without a ring.
+ * what a short send means. io_uring may be missing or unable to send (a
+ * kernel before 5.6, whose ring has no IORING_OP_SEND; a container's
+ * seccomp profile; kernel.io_uring_disabled): sendring_new says so, and the
+ * caller writes the way it did without a ring.
  */
 #ifndef BVHD_SERVER_SENDRING_H
 #define BVHD_SERVER_SENDRING_H

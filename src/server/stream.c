@@ -75,7 +75,7 @@ _Static_assert(LWS_PRE <= GRID_HEADROOM, "grid frames keep room for the WebSocke
 /* a server frame's header is at most 10 bytes (wire_ws_header) */
 _Static_assert(GRID_HEADROOM >= 10, "grid frames keep room for a header of wire_ws_header");
 /* sends a thread's ring holds between two system calls */
-enum { RING_ENTRIES = 1024 };
+enum { RING_ENTRIES = 64 };
 
 static double clock_s(clockid_t id)
 {
@@ -249,7 +249,9 @@ static void ring_done(void *tag, long result, void *context)
         grid_frame_release(s->frame);
         return;
     }
-    if (result >= 0 || result == -EAGAIN) {
+    /* -EINVAL, -EOPNOTSUPP: a send the kernel's ring cannot do (sendring_new
+     * checks for IORING_OP_SEND): nothing was sent, libwebsockets sends it */
+    if (result >= 0 || result == -EAGAIN || result == -EINVAL || result == -EOPNOTSUPP) {
         size_t taken = result > 0 ? (size_t)result : 0, rest = s->length - taken;
         atomic_fetch_add_explicit(&c->owner->owner->stats->ws_short_sends, 1, memory_order_relaxed);
         unsigned char *start = s->frame->bytes + s->frame->length - s->length;

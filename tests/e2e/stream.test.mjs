@@ -1215,7 +1215,7 @@ describe('stream: without io_uring (ws_io_uring false, or a kernel that refuses 
   // and systemd's @system-service do); the release build runs it (a
   // sanitizer runtime must come first in the preload order).
   const releaseBin = process.env.BVHD_RELEASE_BIN || path.join(projectRoot, 'build', 'bvhd');
-  let refused, off;
+  let refused, sendless, off;
   before(async () => {
     const dir = mkdtempSync(path.join(os.tmpdir(), 'bvhd-no-uring-'));
     tempDirs.push(dir);
@@ -1230,8 +1230,22 @@ describe('stream: without io_uring (ws_io_uring false, or a kernel that refuses 
       '',
     ].join('\n'));
     execFileSync('cc', ['-shared', '-fPIC', '-o', path.join(dir, 'no_uring.so'), path.join(dir, 'no_uring.c')]);
+    // Linux 5.1 .. 5.5: a ring, but no IORING_OP_SEND and no probe (it came
+    // with 5.6): liburing's probe call answers NULL there
+    writeFileSync(path.join(dir, 'no_probe.c'), [
+      'struct io_uring;',
+      'void *io_uring_get_probe_ring(struct io_uring *ring)',
+      '{',
+      '    (void)ring;',
+      '    return 0;',
+      '}',
+      '',
+    ].join('\n'));
+    execFileSync('cc', ['-shared', '-fPIC', '-o', path.join(dir, 'no_probe.so'), path.join(dir, 'no_probe.c')]);
     refused = await startStreamDaemon({ prefix: 'bvhd-stream-', tempDirs, bin: releaseBin,
       env: { LD_PRELOAD: path.join(dir, 'no_uring.so') }, extraClips: { wide: wideBvh() } });
+    sendless = await startStreamDaemon({ prefix: 'bvhd-stream-', tempDirs, bin: releaseBin,
+      env: { LD_PRELOAD: path.join(dir, 'no_probe.so') } });
     off = await startDaemon({ config: { ws_io_uring: false } });
   });
   after(async () => {
@@ -1268,6 +1282,19 @@ describe('stream: without io_uring (ws_io_uring false, or a kernel that refuses 
     slow.close();
     client.close();
     await stopCleanly(refused);
+  });
+
+  test('a ring that cannot send (Linux 5.1 .. 5.5): said once at start, frames one by one', async () => {
+    await sendless.waitForLog(/bvhd: streams: io_uring is not available/);
+    assert.match(sendless.log(), /bvhd: streams: io_uring is not available: this kernel's io_uring has no send \(it came with Linux 5\.6\); each frame is sent by itself \(ws_io_uring\)\n/);
+    assert.equal(metric(await getMetrics(sendless), 'bvhd_websocket_io_uring_threads'), 0);
+    const client = await StreamClient.open(sendless.wsPort);
+    const reply = await client.subscribe({ clip: 'walk' });
+    await sleep(2300);
+    const frames = framesIn(client.messages.filter(isFrame), reply.at, 2000);
+    assert.ok(Math.abs(frames.length - 60) <= 3, `${frames.length} frames in 2 s, want 60 ± 3`);
+    client.close();
+    await stopCleanly(sendless);
   });
 
   test('ws_io_uring false: no ring, nothing said, frames on schedule', async () => {
