@@ -85,10 +85,16 @@ tsan_objs = $(patsubst %.c,$(BUILD)/tsan/%.o,$(1))
 # fused arithmetic. The rest of the file is built for the baseline target,
 # which has no FMA to contract into (clang: ik_ccd.c has no FMA instance).
 # -fno-math-errno: sqrt() is one instruction, with no errno branch (nothing
-# in the file reads errno).
+# in the file reads errno). -fschedule-insns -fsched-pressure: GCC orders
+# the sweep's instructions before it allocates registers too (x86-64 turns
+# that pass off by default), bounded by register pressure, so the
+# AVX-512 instance's 32 registers hold independent work beside each
+# square root's latency: 0.91x the time of a solve, the same results to
+# the bit (instructions move, no arithmetic changes); the AVX2 and
+# portable instances' times do not change.
 CC_IS_GCC := $(shell $(CC) -v 2>&1 | grep -q '^gcc version' && echo yes)
 $(call rel_objs,src/core/ik_ccd.c) $(call san_objs,src/core/ik_ccd.c) $(call tsan_objs,src/core/ik_ccd.c): \
-    FILE_CFLAGS := $(if $(CC_IS_GCC),-ffp-contract=fast -fexpensive-optimizations) -fno-math-errno
+    FILE_CFLAGS := $(if $(CC_IS_GCC),-ffp-contract=fast -fexpensive-optimizations -fschedule-insns -fsched-pressure) -fno-math-errno
 $(BUILD)/tsan/%.o: %.c | deps
 	@mkdir -p $(dir $@)
 	@$(if $(Q),echo "  CC tsan $<")
