@@ -89,9 +89,10 @@ tsan_objs = $(patsubst %.c,$(BUILD)/tsan/%.o,$(1))
 # the sweep's instructions before it allocates registers too (x86-64 turns
 # that pass off by default), bounded by register pressure, so the
 # AVX-512 instance's 32 registers hold independent work beside each
-# square root's latency: 0.91x the time of a solve, the same results to
-# the bit (instructions move, no arithmetic changes); the AVX2 and
-# portable instances' times do not change.
+# square root's latency: 0.92x the time of a solve (0.913-0.916x in
+# alternated runs), the same results to the bit (instructions move, no
+# arithmetic changes); the AVX2 instance's time does not change (1.002x),
+# the portable one's was measured once (0.97x).
 CC_IS_GCC := $(shell $(CC) -v 2>&1 | grep -q '^gcc version' && echo yes)
 $(call rel_objs,src/core/ik_ccd.c) $(call san_objs,src/core/ik_ccd.c) $(call tsan_objs,src/core/ik_ccd.c): \
     FILE_CFLAGS := $(if $(CC_IS_GCC),-ffp-contract=fast -fexpensive-optimizations -fschedule-insns -fsched-pressure) -fno-math-errno

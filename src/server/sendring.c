@@ -7,6 +7,7 @@
 #include <stdlib.h>
 #include <string.h>
 #include <sys/socket.h>
+#include <time.h>
 
 struct sendring {
     struct io_uring ring;
@@ -37,7 +38,9 @@ int sendring_new(unsigned entries, sendring **ring_out, bvhd_error *err)
                               strerror(-rc));
     }
     /* kernels 5.1 .. 5.5 make a ring but have no IORING_OP_SEND (nor the
-     * probe, which came with it in 5.6): every send would fail */
+     * probe, which came with it in 5.6): every send would fail. The probe
+     * is an io_uring_register call, which a seccomp profile may refuse
+     * alone: then the ring is not used either */
     struct io_uring_probe *probe = io_uring_get_probe_ring(&r->ring);
     bool sends = probe && io_uring_opcode_supported(probe, IORING_OP_SEND);
     io_uring_free_probe(probe);
@@ -46,8 +49,8 @@ int sendring_new(unsigned entries, sendring **ring_out, bvhd_error *err)
         free(r);
         free(tags);
         return bvhd_error_set(err, BVHD_E_IO, 0, 0,
-                              "io_uring is not available: this kernel's io_uring has no send "
-                              "(it came with Linux 5.6)");
+                              "io_uring is not available: no send operation (Linux 5.6 "
+                              "brought it), or its probe (io_uring_register) is refused");
     }
     r->entries = entries;
     r->tags = tags;
@@ -74,7 +77,9 @@ bool sendring_add(sendring *r, int fd, const void *bytes, size_t length, void *t
     size_t index = r->queued++;
     r->tags[index] = tag;
     /* MSG_DONTWAIT: the request never waits for room in the socket (io_uring
-     * marks it not to be retried), so it completes inside the submit */
+     * marks it not to be retried), so it completes inside the submit; kernels
+     * before about 5.8 retry an -EAGAIN once on a worker thread, with the same
+     * flag, so the result comes a moment later, never waiting for the peer */
     io_uring_prep_send(sqe, fd, bytes, length, MSG_DONTWAIT | MSG_NOSIGNAL);
     io_uring_sqe_set_data64(sqe, index);
     return true;
@@ -108,14 +113,18 @@ void sendring_flush(sendring *r, sendring_done done, void *context)
             if (rc > 0) {
                 submitted += (size_t)rc;
                 stalls = 0;
-            } else if (submitted == 0 && ++stalls > 1000) {
-                /* nothing in flight and nothing taken: a ring that cannot
-                 * send, whose queued sends' fate can never be learnt */
-                fprintf(stderr, "bvhd: io_uring_submit: %s\n", strerror(rc < 0 ? -rc : EIO));
-                abort();
-            }
-            if (submitted == 0)
+            } else if (submitted == 0) {
+                /* nothing in flight and nothing taken (the kernel short of
+                 * memory): try again for a second, then give up on a ring
+                 * whose queued sends' fate can never be learnt */
+                if (++stalls > 1000) {
+                    fprintf(stderr, "bvhd: io_uring_submit took none of %zu sends for 1 s: %s\n",
+                            left, rc < 0 ? strerror(-rc) : "no reason given");
+                    abort();
+                }
+                nanosleep(&(struct timespec){0, 1000000}, NULL);
                 continue;
+            }
         }
         rc = io_uring_wait_cqe(&r->ring, &cqe);
         if (rc == -EINTR)

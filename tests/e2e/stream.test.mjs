@@ -1212,7 +1212,7 @@ describe('stream: without epoll_pwait2 (a kernel before 5.11, an older seccomp p
 describe('stream: without io_uring (ws_io_uring false, or a kernel that refuses it)', () => {
   // Frames go out one send() each through libwebsockets. A preloaded shim
   // refuses io_uring_queue_init (EPERM, as Docker's default seccomp profile
-  // and systemd's @system-service do); the release build runs it (a
+  // does since Docker 25); the release build runs it (a
   // sanitizer runtime must come first in the preload order).
   const releaseBin = process.env.BVHD_RELEASE_BIN || path.join(projectRoot, 'build', 'bvhd');
   let refused, sendless, off;
@@ -1286,7 +1286,7 @@ describe('stream: without io_uring (ws_io_uring false, or a kernel that refuses 
 
   test('a ring that cannot send (Linux 5.1 .. 5.5): said once at start, frames one by one', async () => {
     await sendless.waitForLog(/bvhd: streams: io_uring is not available/);
-    assert.match(sendless.log(), /bvhd: streams: io_uring is not available: this kernel's io_uring has no send \(it came with Linux 5\.6\); each frame is sent by itself \(ws_io_uring\)\n/);
+    assert.match(sendless.log(), /bvhd: streams: io_uring is not available: no send operation \(Linux 5\.6 brought it\), or its probe \(io_uring_register\) is refused; each frame is sent by itself \(ws_io_uring\)\n/);
     assert.equal(metric(await getMetrics(sendless), 'bvhd_websocket_io_uring_threads'), 0);
     const client = await StreamClient.open(sendless.wsPort);
     const reply = await client.subscribe({ clip: 'walk' });
