@@ -661,29 +661,28 @@ static void test_bvhs_refuses_other_versions(void **state)
 static void test_ws_header_is_rfc_6455s(void **state)
 {
     (void)state;
-    unsigned char buf[10];
-    static const unsigned char hello[] = {0x81, 0x05};
-    assert_int_equal(wire_ws_header(5, false, buf, sizeof buf), 2);
-    assert_memory_equal(buf, hello, sizeof hello);
-    static const unsigned char binary_256[] = {0x82, 0x7e, 0x01, 0x00};
-    assert_int_equal(wire_ws_header(256, true, buf, sizeof buf), 4);
-    assert_memory_equal(buf, binary_256, sizeof binary_256);
-    static const unsigned char binary_64k[] = {0x82, 0x7f, 0, 0, 0, 0, 0, 0x01, 0x00, 0x00};
-    assert_int_equal(wire_ws_header(65536, true, buf, sizeof buf), 10);
-    assert_memory_equal(buf, binary_64k, sizeof binary_64k);
-    static const unsigned char text_125[] = {0x81, 0x7d};
-    assert_int_equal(wire_ws_header(125, false, buf, sizeof buf), 2);
-    assert_memory_equal(buf, text_125, sizeof text_125);
-    static const unsigned char text_126[] = {0x81, 0x7e, 0x00, 0x7e};
-    assert_int_equal(wire_ws_header(126, false, buf, sizeof buf), 4);
-    assert_memory_equal(buf, text_126, sizeof text_126);
-    static const unsigned char text_65535[] = {0x81, 0x7e, 0xff, 0xff};
-    assert_int_equal(wire_ws_header(65535, false, buf, sizeof buf), 4);
-    assert_memory_equal(buf, text_65535, sizeof text_65535);
-    static const unsigned char text_big[] = {0x81, 0x7f, 0, 0, 0, 0x01, 0x23, 0x45, 0x67, 0x89};
-    assert_int_equal(wire_ws_header(0x123456789, false, buf, sizeof buf), 10);
-    assert_memory_equal(buf, text_big, sizeof text_big);
+    static const struct {
+        size_t length;
+        bool binary;
+        size_t size;
+        unsigned char bytes[10];
+    } cases[] = {
+        {5, false, 2, {0x81, 0x05}},                  /* 5.7: "Hello", unmasked */
+        {256, true, 4, {0x82, 0x7e, 0x01, 0x00}},     /* 5.7: 256 bytes binary */
+        {65536, true, 10, {0x82, 0x7f, 0, 0, 0, 0, 0, 0x01, 0x00, 0x00}}, /* 5.7: 64 KiB */
+        {125, false, 2, {0x81, 0x7d}},                /* the 7-bit form's last */
+        {126, false, 4, {0x81, 0x7e, 0x00, 0x7e}},    /* the 16-bit form's first */
+        {65535, false, 4, {0x81, 0x7e, 0xff, 0xff}},  /* and its last */
+        {0x123456789, false, 10, {0x81, 0x7f, 0, 0, 0, 0x01, 0x23, 0x45, 0x67, 0x89}},
+    };
+    for (size_t k = 0; k < sizeof cases / sizeof cases[0]; k++) {
+        unsigned char buf[10];
+        assert_int_equal(wire_ws_header(cases[k].length, cases[k].binary, buf, sizeof buf),
+                         cases[k].size);
+        assert_memory_equal(buf, cases[k].bytes, cases[k].size);
+    }
     /* too small: measured, nothing written */
+    unsigned char buf[10];
     memset(buf, 0xaa, sizeof buf);
     assert_int_equal(wire_ws_header(300, true, buf, 3), 4);
     assert_int_equal(wire_ws_header(300, true, NULL, 0), 4);

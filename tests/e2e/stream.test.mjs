@@ -169,6 +169,22 @@ function assertPositionsClose(actual, expected, tolerance, what) {
 // Frames that arrived in [start, start + ms) (arrival times in ms).
 const framesIn = (frames, start, ms) => frames.filter((f) => f.at >= start && f.at < start + ms);
 
+// A new client of `server` subscribed with `subscribe` (walk at its 30 fps
+// unless told), kept 2.3 s: its first 2 s have 60 ± 3 frames, 90 % of them
+// within one frame time of their schedule (t: JSON's field, or the binary
+// frame's f64 at byte 16).
+async function expectFramesOnSchedule(server, subscribe = { clip: 'walk' }) {
+  const client = await StreamClient.open(server.wsPort);
+  const reply = await client.subscribe(subscribe);
+  await sleep(2300);
+  client.close();
+  const frames = framesIn(client.messages.filter(isFrame), reply.at, 2000);
+  assert.ok(Math.abs(frames.length - 60) <= 3, `${frames.length} frames in 2 s, want 60 ± 3`);
+  const tOf = (m) => (m.binary ? m.binary.readDoubleLE(16) : m.t);
+  const onTime = frames.filter((f) => Math.abs((f.at - reply.at) / 1000 - tOf(f)) < FRAME_S).length;
+  assert.ok(onTime >= frames.length * 0.9, `${onTime} of ${frames.length} frames within one frame time of schedule`);
+}
+
 // ---- tests -------------------------------------------------------------------
 
 describe('stream: one daemon over walk.bvh (and a wide clip)', () => {
@@ -1197,14 +1213,7 @@ describe('stream: without epoll_pwait2 (a kernel before 5.11, an older seccomp p
     await sleep(1000);
     const idle = cpu() - idleFrom;
     assert.ok(idle < 0.2, `an idle daemon used ${idle.toFixed(2)} s of CPU in 1 s`);
-    const client = await StreamClient.open(server.wsPort);
-    const reply = await client.subscribe({ clip: 'walk' });
-    await sleep(2300);
-    client.close();
-    const frames = framesIn(client.messages.filter(isFrame), reply.at, 2000);
-    assert.ok(Math.abs(frames.length - 60) <= 3, `${frames.length} frames in 2 s, want 60 ± 3`);
-    const onTime = frames.filter((f) => Math.abs((f.at - reply.at) / 1000 - f.t) < FRAME_S).length;
-    assert.ok(onTime >= frames.length * 0.9, `${onTime} of ${frames.length} frames within one frame time of schedule`);
+    await expectFramesOnSchedule(server);
     await stopCleanly(server);
   });
 });
@@ -1260,11 +1269,7 @@ describe('stream: without io_uring (ws_io_uring false, or a kernel that refuses 
     assert.match(log, /bvhd: streams: io_uring is not available: Operation not permitted; each frame is sent by itself \(ws_io_uring\)\n/);
     assert.equal(log.match(/io_uring is not available/g).length, 1, log);
     assert.equal(metric(await getMetrics(refused), 'bvhd_websocket_io_uring_threads'), 0);
-    const client = await StreamClient.open(refused.wsPort);
-    const reply = await client.subscribe({ clip: 'walk' });
-    await sleep(2300);
-    const frames = framesIn(client.messages.filter(isFrame), reply.at, 2000);
-    assert.ok(Math.abs(frames.length - 60) <= 3, `${frames.length} frames in 2 s, want 60 ± 3`);
+    await expectFramesOnSchedule(refused);
     // a client that stops reading and reads again gets whole frames (the
     // partial writes are libwebsockets' own here)
     const slow = await StreamClient.open(refused.wsPort);
@@ -1280,7 +1285,6 @@ describe('stream: without io_uring (ws_io_uring false, or a kernel that refuses 
       'the slow client gets fresh frames once it reads again');
     assert.equal(metric(await getMetrics(refused), 'bvhd_websocket_short_sends_total'), 0);
     slow.close();
-    client.close();
     await stopCleanly(refused);
   });
 
@@ -1288,24 +1292,14 @@ describe('stream: without io_uring (ws_io_uring false, or a kernel that refuses 
     await sendless.waitForLog(/bvhd: streams: io_uring is not available/);
     assert.match(sendless.log(), /bvhd: streams: io_uring is not available: no send operation \(Linux 5\.6 brought it\), or its probe \(io_uring_register\) is refused; each frame is sent by itself \(ws_io_uring\)\n/);
     assert.equal(metric(await getMetrics(sendless), 'bvhd_websocket_io_uring_threads'), 0);
-    const client = await StreamClient.open(sendless.wsPort);
-    const reply = await client.subscribe({ clip: 'walk' });
-    await sleep(2300);
-    const frames = framesIn(client.messages.filter(isFrame), reply.at, 2000);
-    assert.ok(Math.abs(frames.length - 60) <= 3, `${frames.length} frames in 2 s, want 60 ± 3`);
-    client.close();
+    await expectFramesOnSchedule(sendless);
     await stopCleanly(sendless);
   });
 
   test('ws_io_uring false: no ring, nothing said, frames on schedule', async () => {
     assert.doesNotMatch(off.log(), /io_uring/);
     assert.equal(metric(await getMetrics(off), 'bvhd_websocket_io_uring_threads'), 0);
-    const client = await StreamClient.open(off.wsPort);
-    const reply = await client.subscribe({ clip: 'walk', format: 'binary' });
-    await sleep(2300);
-    const frames = framesIn(client.messages.filter(isFrame), reply.at, 2000);
-    assert.ok(Math.abs(frames.length - 60) <= 3, `${frames.length} frames in 2 s, want 60 ± 3`);
-    client.close();
+    await expectFramesOnSchedule(off, { clip: 'walk', format: 'binary' });
     await stopCleanly(off);
   });
 });
