@@ -12,8 +12,7 @@
 struct sendring {
     struct io_uring ring;
     unsigned entries;
-    size_t queued;
-    void **tags;                   /* [entries]: the tag of each queued send, by its index */
+    size_t queued;                 /* each send's tag rides in its request's user_data */
 };
 
 int sendring_new(unsigned entries, sendring **ring_out, bvhd_error *err)
@@ -22,18 +21,13 @@ int sendring_new(unsigned entries, sendring **ring_out, bvhd_error *err)
     if (entries < 1 || entries > 4096)
         return bvhd_error_set(err, BVHD_E_ARGUMENT, 0, 0, "a send ring holds 1 .. 4096 sends");
     sendring *r = calloc(1, sizeof *r);
-    void **tags = calloc(entries, sizeof *tags);
-    if (r == NULL || tags == NULL) {
-        free(r);
-        free(tags);
+    if (r == NULL)
         return bvhd_error_set(err, BVHD_E_NOMEM, 0, 0, "out of memory");
-    }
     /* the completion queue holds twice the submission queue by default,
      * so a flush of `entries` sends never overflows it */
     int rc = io_uring_queue_init(entries, &r->ring, 0);
     if (rc < 0) {
         free(r);
-        free(tags);
         return bvhd_error_set(err, BVHD_E_IO, 0, 0, "io_uring is not available: %s",
                               strerror(-rc));
     }
@@ -47,13 +41,11 @@ int sendring_new(unsigned entries, sendring **ring_out, bvhd_error *err)
     if (!sends) {
         io_uring_queue_exit(&r->ring);
         free(r);
-        free(tags);
         return bvhd_error_set(err, BVHD_E_IO, 0, 0,
                               "io_uring is not available: no send operation (Linux 5.6 "
                               "brought it), or its probe (io_uring_register) is refused");
     }
     r->entries = entries;
-    r->tags = tags;
     *ring_out = r;
     return 0;
 }
@@ -63,7 +55,6 @@ void sendring_free(sendring *r)
     if (r == NULL)
         return;
     io_uring_queue_exit(&r->ring);
-    free(r->tags);
     free(r);
 }
 
@@ -74,14 +65,13 @@ bool sendring_add(sendring *r, int fd, const void *bytes, size_t length, void *t
     struct io_uring_sqe *sqe = io_uring_get_sqe(&r->ring);
     if (sqe == NULL)
         return false;
-    size_t index = r->queued++;
-    r->tags[index] = tag;
+    r->queued++;
     /* MSG_DONTWAIT: the request never waits for room in the socket (io_uring
      * marks it not to be retried), so it completes inside the submit; kernels
      * before about 5.8 retry an -EAGAIN once on a worker thread, with the same
      * flag, so the result comes a moment later, never waiting for the peer */
     io_uring_prep_send(sqe, fd, bytes, length, MSG_DONTWAIT | MSG_NOSIGNAL);
-    io_uring_sqe_set_data64(sqe, index);
+    io_uring_sqe_set_data(sqe, tag);
     return true;
 }
 
@@ -133,7 +123,7 @@ void sendring_flush(sendring *r, sendring_done done, void *context)
             fprintf(stderr, "bvhd: io_uring_wait_cqe: %s\n", strerror(-rc));
             abort();
         }
-        void *tag = r->tags[io_uring_cqe_get_data64(cqe)];
+        void *tag = io_uring_cqe_get_data(cqe);
         long result = cqe->res;
         io_uring_cqe_seen(&r->ring, cqe);
         left--;

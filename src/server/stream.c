@@ -98,15 +98,6 @@ typedef struct {
     admission_ticket *ticket;
 } handoff;
 
-struct connection;
-
-/* A frame in a thread's send ring: the frame is retained until its result. */
-typedef struct {
-    struct connection *c;
-    grid_frame *frame;
-    size_t length;                 /* header and message */
-} ring_send;
-
 /* One service thread: its libwebsockets context and what its connections
  * share, touched by that thread only (but load and the queue). */
 typedef struct worker {
@@ -132,7 +123,6 @@ typedef struct worker {
     size_t queued, queue_capacity;
     bool listen_paused;            /* [0]: accept failed (out of descriptors): retry later */
     sendring *ring;                /* a batch's frames in one system call; NULL: one by one */
-    ring_send *ring_sends;         /* [RING_ENTRIES], by their place in the ring */
     double listen_retry, accept_warned;
 } worker;
 
@@ -149,7 +139,7 @@ typedef struct connection {
     outbox control;               /* control messages, written before the frame */
     grid_frame *after_frame;      /* sent once the waiting frame is written ("end") */
     bool not_reading;             /* the control ring overflowed: close */
-    bool in_ring;                 /* a frame of it is in its thread's send ring */
+    grid_frame *in_ring;          /* its frame in its thread's send ring (retained), or NULL */
 
     char *rx;                     /* a message arriving in fragments */
     size_t rx_length;
@@ -242,21 +232,22 @@ static void count_sent(connection *c)
 static void ring_done(void *tag, long result, void *context)
 {
     (void)context;
-    ring_send *s = tag;
-    connection *c = s->c;
-    c->in_ring = false;
-    if (result == (long)s->length) {
-        grid_frame_release(s->frame);
+    connection *c = tag;
+    grid_frame *frame = c->in_ring;
+    c->in_ring = NULL;
+    size_t header = wire_ws_header(frame->length, frame->binary, NULL, 0);
+    size_t length = header + frame->length;
+    if (result == (long)length) {
+        grid_frame_release(frame);
         return;
     }
     /* -EINVAL, -EOPNOTSUPP: a send the kernel's ring cannot do (sendring_new
      * checks for IORING_OP_SEND): nothing was sent, libwebsockets sends it */
     if (result >= 0 || result == -EAGAIN || result == -EINVAL || result == -EOPNOTSUPP) {
-        size_t taken = result > 0 ? (size_t)result : 0, rest = s->length - taken;
+        size_t taken = result > 0 ? (size_t)result : 0, rest = length - taken;
         atomic_fetch_add_explicit(&c->owner->owner->stats->ws_short_sends, 1, memory_order_relaxed);
-        unsigned char *start = s->frame->bytes + s->frame->length - s->length;
         /* LWS_WRITE_RAW: no framing, and nothing written before the bytes */
-        if (lws_write(c->wsi, start + taken, rest, LWS_WRITE_RAW) < (int)rest) {
+        if (lws_write(c->wsi, frame->bytes - header + taken, rest, LWS_WRITE_RAW) < (int)rest) {
             c->not_reading = true;
             want_writable(c);
         }
@@ -264,7 +255,7 @@ static void ring_done(void *tag, long result, void *context)
         c->not_reading = true;
         want_writable(c);
     }
-    grid_frame_release(s->frame);
+    grid_frame_release(frame);
 }
 
 /* Send every frame in w's ring and settle each one's connection. */
@@ -284,12 +275,11 @@ static bool ring_queue(connection *c, grid_frame *frame)
         ring_flush(w);
     size_t header = wire_ws_header(frame->length, frame->binary, NULL, 0);
     wire_ws_header(frame->length, frame->binary, frame->bytes - header, header);
-    ring_send *s = &w->ring_sends[sendring_queued(w->ring)];
-    *s = (ring_send){c, frame, header + frame->length};
-    if (!sendring_add(w->ring, lws_get_socket_fd(c->wsi), frame->bytes - header, s->length, s))
+    if (!sendring_add(w->ring, lws_get_socket_fd(c->wsi), frame->bytes - header,
+                      header + frame->length, c))
         return false;
     grid_frame_retain(frame);
-    c->in_ring = true;
+    c->in_ring = frame;
     return true;
 }
 
@@ -853,11 +843,6 @@ static bool start_ring(worker *w, bool say)
                     err.message);
         return true;
     }
-    if ((w->ring_sends = calloc(RING_ENTRIES, sizeof *w->ring_sends)) == NULL) {
-        sendring_free(w->ring);
-        w->ring = NULL;
-        return false;
-    }
     atomic_fetch_add(&w->owner->stats->ws_ring_threads, 1);
     return true;
 }
@@ -899,7 +884,6 @@ static void workers_free(stream *st)
             sendring_free(w->ring);
             atomic_fetch_sub(&st->stats->ws_ring_threads, 1);
         }
-        free(w->ring_sends);
         grid_cache_free(w->grids);
         schedule_fini(&w->due);
         pthread_mutex_destroy(&w->lock);
