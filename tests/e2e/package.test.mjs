@@ -208,16 +208,14 @@ describe('Dockerfile', () => {
   test('the runtime stage installs the packages of the libraries bvhd and bvhd-server link, and no others', (t) => {
     const reason = buildMissing || missing('readelf', 'ldd', 'dpkg', 'dpkg-query');
     if (reason) return t.skip(reason);
-    const sonames = [], binaryOf = new Map();
+    const binaryOf = new Map(); // each NEEDED soname, and the first program naming it
     for (const name of ['bvhd', 'bvhd-server']) {
       const binary = path.join(installed.dest, 'usr/local/bin', name);
       for (const soname of neededLibraries(binary)) {
-        if (binaryOf.has(soname)) continue;
-        sonames.push(soname);
-        binaryOf.set(soname, binary);
+        if (!binaryOf.has(soname)) binaryOf.set(soname, binary);
       }
     }
-    assert.ok(sonames.length >= 6, `NEEDED entries: ${sonames}`);
+    assert.ok(binaryOf.size >= 6, `NEEDED entries: ${[...binaryOf.keys()]}`);
     const runtimePackages = aptPackages(runtime);
     // every Debian image holds the Essential packages and what they depend on
     const essentialNeeds = new Set();
@@ -228,8 +226,8 @@ describe('Dockerfile', () => {
       for (const dep of depends.split(/[,|]/)) essentialNeeds.add(dep.trim().split(/[\s:(]/)[0]);
     }
     const needed = new Set();
-    for (const soname of sonames) {
-      const owner = packageOf(binaryOf.get(soname), soname);
+    for (const [soname, binary] of binaryOf) {
+      const owner = packageOf(binary, soname);
       assert.ok(owner, `no Debian package ships ${soname}`);
       if (essentialNeeds.has(owner)) continue; // in every Debian image (libc6)
       needed.add(owner);
