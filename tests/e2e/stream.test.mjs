@@ -68,6 +68,27 @@ function startDaemon({ config = {}, env = {}, extraClips = {} } = {}) {
   return startStreamDaemon({ prefix: 'bvhd-stream-', tempDirs, config, env, extraClips });
 }
 
+// The daemons with a preloaded shim run the release build (a sanitizer
+// runtime must come first in the preload order).
+const releaseBin = process.env.BVHD_RELEASE_BIN || path.join(projectRoot, 'build', 'bvhd');
+
+// A shared library built by cc from the C source `lines`, in a new
+// temporary directory, for LD_PRELOAD: its path.
+function preloadShim(name, lines) {
+  const dir = mkdtempSync(path.join(os.tmpdir(), `bvhd-${name}-`));
+  tempDirs.push(dir);
+  const source = path.join(dir, `${name}.c`), library = path.join(dir, `${name}.so`);
+  writeFileSync(source, [...lines, ''].join('\n'));
+  execFileSync('cc', ['-shared', '-fPIC', '-o', library, source]);
+  return library;
+}
+
+// A release-build daemon with `shim` preloaded (more startStreamDaemon options in `more`).
+function startPreloaded(shim, more = {}) {
+  return startStreamDaemon({ prefix: 'bvhd-stream-', tempDirs, bin: releaseBin,
+    env: { LD_PRELOAD: shim }, ...more });
+}
+
 // Stop a daemon with SIGTERM and check it went cleanly: exit 0, no
 // sanitizer report, no crash.
 async function stopCleanly(server, ms = 15000) {
@@ -1165,15 +1186,10 @@ describe('stream idle timeout: pings keep idle connections honest', () => {
 
 describe('stream: without epoll_pwait2 (a kernel before 5.11, an older seccomp profile)', () => {
   // The service loop sleeps in epoll_pwait2 and falls back to epoll_wait when
-  // it is refused. A preloaded shim refuses it (ENOSYS) and says so once; the
-  // release build runs it (a sanitizer runtime must come first in the
-  // preload order).
-  const releaseBin = process.env.BVHD_RELEASE_BIN || path.join(projectRoot, 'build', 'bvhd');
+  // it is refused. A preloaded shim refuses it (ENOSYS) and says so once.
   let server;
   before(async () => {
-    const dir = mkdtempSync(path.join(os.tmpdir(), 'bvhd-no-pwait2-'));
-    tempDirs.push(dir);
-    writeFileSync(path.join(dir, 'no_pwait2.c'), [
+    const shim = preloadShim('no_pwait2', [
       '#define _GNU_SOURCE',
       '#include <errno.h>',
       '#include <signal.h>',
@@ -1191,11 +1207,8 @@ describe('stream: without epoll_pwait2 (a kernel before 5.11, an older seccomp p
       '    errno = ENOSYS;',
       '    return -1;',
       '}',
-      '',
-    ].join('\n'));
-    execFileSync('cc', ['-shared', '-fPIC', '-o', path.join(dir, 'no_pwait2.so'), path.join(dir, 'no_pwait2.c')]);
-    server = await startStreamDaemon({ prefix: 'bvhd-stream-', tempDirs, bin: releaseBin,
-      env: { LD_PRELOAD: path.join(dir, 'no_pwait2.so') } });
+    ]);
+    server = await startPreloaded(shim);
   });
   after(async () => {
     closeAllClients();
@@ -1221,14 +1234,10 @@ describe('stream: without epoll_pwait2 (a kernel before 5.11, an older seccomp p
 describe('stream: without io_uring (ws_io_uring false, or a kernel that refuses it)', () => {
   // Frames go out one send() each through libwebsockets. A preloaded shim
   // refuses io_uring_queue_init (EPERM, as Docker's default seccomp profile
-  // does since Docker 25); the release build runs it (a
-  // sanitizer runtime must come first in the preload order).
-  const releaseBin = process.env.BVHD_RELEASE_BIN || path.join(projectRoot, 'build', 'bvhd');
+  // does since Docker 25).
   let refused, sendless, off;
   before(async () => {
-    const dir = mkdtempSync(path.join(os.tmpdir(), 'bvhd-no-uring-'));
-    tempDirs.push(dir);
-    writeFileSync(path.join(dir, 'no_uring.c'), [
+    const noUring = preloadShim('no_uring', [
       '#include <errno.h>',
       'struct io_uring;',
       'int io_uring_queue_init(unsigned entries, struct io_uring *ring, unsigned flags)',
@@ -1236,25 +1245,19 @@ describe('stream: without io_uring (ws_io_uring false, or a kernel that refuses 
       '    (void)entries; (void)ring; (void)flags;',
       '    return -EPERM;',
       '}',
-      '',
-    ].join('\n'));
-    execFileSync('cc', ['-shared', '-fPIC', '-o', path.join(dir, 'no_uring.so'), path.join(dir, 'no_uring.c')]);
+    ]);
     // Linux 5.1 .. 5.5: a ring, but no IORING_OP_SEND and no probe (it came
     // with 5.6): liburing's probe call answers NULL there
-    writeFileSync(path.join(dir, 'no_probe.c'), [
+    const noProbe = preloadShim('no_probe', [
       'struct io_uring;',
       'void *io_uring_get_probe_ring(struct io_uring *ring)',
       '{',
       '    (void)ring;',
       '    return 0;',
       '}',
-      '',
-    ].join('\n'));
-    execFileSync('cc', ['-shared', '-fPIC', '-o', path.join(dir, 'no_probe.so'), path.join(dir, 'no_probe.c')]);
-    refused = await startStreamDaemon({ prefix: 'bvhd-stream-', tempDirs, bin: releaseBin,
-      env: { LD_PRELOAD: path.join(dir, 'no_uring.so') }, extraClips: { wide: wideBvh() } });
-    sendless = await startStreamDaemon({ prefix: 'bvhd-stream-', tempDirs, bin: releaseBin,
-      env: { LD_PRELOAD: path.join(dir, 'no_probe.so') } });
+    ]);
+    refused = await startPreloaded(noUring, { extraClips: { wide: wideBvh() } });
+    sendless = await startPreloaded(noProbe);
     off = await startDaemon({ config: { ws_io_uring: false } });
   });
   after(async () => {
